@@ -5,6 +5,7 @@ See the package docstring (``sim_bench``) for how a controller interleaves with 
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import Counter
 from pathlib import Path
@@ -20,7 +21,7 @@ from sim_bench.firmware import ActuatorEmulator
 from sim_bench.plant import G, LegPlant
 from sim_bench.scenario import Scenario, load_scenario
 from sim_bench.sensors import SensorEmulator
-from sim_bench.transports import open_bench_bus
+from sim_bench.transports import LockstepBus, open_bench_bus
 from sim_bench.walker import Walker
 
 __all__ = ["Bench", "BenchTruth"]
@@ -138,6 +139,29 @@ class Bench:
                              for emu in self.sensors]
         self._has_spontaneous = any(f.kind in ("bus_off", "error_frames", "unknown_id")
                                     for f in sc.faults)
+        # the fault-free sensor path: per sensor (emulator, indices into _sensor_truth() of its
+        # value signals, heel_contact mask, toe_contact mask, is the foot sensor, needs the
+        # foot truth)
+        keys = ("interaction_nm", "heel_force_n", "toe_force_n", "hip_rad", "hip_rate_rad_s")
+        self._sensor_fast = []
+        for emu, role, sources in self._sensor_plan:
+            idx = tuple(keys.index(key) for _, key in sources)
+            self._sensor_fast.append((emu, idx, emu.flag_mask("heel_contact"),
+                                      emu.flag_mask("toe_contact"), role == "foot",
+                                      role == "foot" or 1 in idx or 2 in idx))
+        self._sensor_faults = [f for f in sc.faults if f.kind.startswith("sensor_")]
+        # _apply_windows: the windows' edges; nothing changes between two of them
+        edges = {t for f in sc.faults if f.kind in ("actuator_reboot", "actuator_error")
+                 for t in (f.start_s, f.end_s)}
+        edges.update(t for ev in sc.events for t in (ev.start_s, ev.end_s))
+        self._window_edges = sorted(edges)
+        self._windows_from = math.inf  # [from, until): the span the last evaluation holds for
+        self._windows_until = -math.inf
+        self._lockstep_bus = self.bus if isinstance(self.bus, LockstepBus) else None
+        #: Hand frames straight through the link while no fault acts on them (the same
+        #: frames, order, stamps and counters as through its queue; tested). False: always
+        #: through the queue.
+        self.direct_path = True
 
     def _check_fault_targets(self) -> None:
         roles = {emu.role: emu for emu in self.sensors}
@@ -217,43 +241,93 @@ class Bench:
 
     def truth_values(self) -> dict[str, float]:
         """The quantities the sensors encode (keys of ``sensors.SIGNAL_SOURCES`` values)."""
-        q, v = self.plant.state.q, self.plant.state.v
-        contact = self.walker.foot_contact()
+        (interaction, heel_force, toe_force, hip, hip_rate, heel,
+         toe) = self._sensor_truth(self.plant.state.q.tolist(), self.plant.state.v.tolist())
+        return {"interaction_nm": interaction, "heel_force_n": heel_force,
+                "toe_force_n": toe_force, "hip_rad": hip, "hip_rate_rad_s": hip_rate,
+                "heel": heel, "toe": toe}
+
+    def _sensor_truth(self, q: tuple[float, float, float] | list[float],
+                      v: tuple[float, float, float] | list[float]
+                      ) -> tuple[float, float, float, float, float, float, float]:
+        """``(interaction_nm, heel_force_n, toe_force_n, hip_rad, hip_rate_rad_s, heel, toe)``
+        for the plant state ``q``, ``v`` (Python floats) and the walker's phase."""
+        heel_force, toe_force, heel, toe = self._foot_truth()
+        prm = self.plant.params
+        return (prm.cuff_stiffness_nm_rad * (q[2] - q[1]) + prm.cuff_damping_nms_rad
+                * (v[2] - v[1]), heel_force, toe_force, q[0], v[0], heel, toe)
+
+    def _foot_truth(self) -> tuple[float, float, float, float]:
+        """``(heel_force_n, toe_force_n, heel, toe)``: the foot load split by the switches."""
+        heel, toe, stance, load = self.walker.foot_truth()
         heel_share = 0.0
-        if contact.heel and contact.toe:
+        if heel and toe:
             heel_share = 0.5
-        elif contact.heel:
+        elif heel:
             heel_share = 1.0
-        return {"interaction_nm": self.plant.interaction_torque(),
-                "heel_force_n": contact.load_n * heel_share,
-                "toe_force_n": contact.load_n * (1.0 - heel_share) if contact.stance else 0.0,
-                "hip_rad": float(q[0]), "hip_rate_rad_s": float(v[0]),
-                "heel": float(contact.heel), "toe": float(contact.toe)}
+        return (load * heel_share, load * (1.0 - heel_share) if stance else 0.0, float(heel),
+                float(toe))
 
     # -- bus I/O -----------------------------------------------------------------------------
     def _send(self, msg: can.Message, t_s: float) -> None:
-        msg.timestamp = t_s
-        try:
-            self.bus.send(msg)
-        except can.CanError:
-            self.send_errors += 1
-            return
-        self.frames_sent += 1
-        if self._filter_echo:
-            self._echo[(msg.arbitration_id, bytes(msg.data))] += 1
+        """Put ``msg`` (built for this one send, never touched again) on the bus at ``t_s``."""
+        self._emit([msg], t_s)
 
-    def _receive(self, t_s: float) -> None:
-        while True:
-            msg = self.bus.recv(timeout=0.0)
-            if msg is None:
+    def _emit(self, msgs: list[can.Message], t_s: float) -> None:
+        """Put ``msgs`` (built for this one send, never touched again) on the bus at ``t_s``,
+        in order."""
+        if self._lockstep_bus is not None:
+            for msg in msgs:
+                msg.timestamp = t_s
+            try:
+                self._lockstep_bus.send_owned(msgs)
+            except can.CanError:
+                self.send_errors += len(msgs)
                 return
+            self.frames_sent += len(msgs)
+            return
+        for msg in msgs:
+            msg.timestamp = t_s
+            key = (msg.arbitration_id, bytes(msg.data)) if self._filter_echo else None
+            try:
+                self.bus.send(msg)
+            except can.CanError:
+                self.send_errors += 1
+                continue
+            self.frames_sent += 1
+            if key is not None:
+                self._echo[key] += 1
+
+    def _drain(self) -> list[can.Message]:
+        """The frames the controller sent since the last call (our own echoes removed)."""
+        out: list[can.Message] = []
+        recv = self.bus.recv
+        while True:
+            msg = recv(timeout=0.0)
+            if msg is None:
+                return out
             if self._filter_echo:
                 key = (msg.arbitration_id, bytes(msg.data))
                 if self._echo.get(key, 0) > 0:
                     self._echo[key] -= 1
                     continue
             self.frames_received += 1
+            out.append(msg)
+
+    def _receive(self, t_s: float) -> None:
+        for msg in self._drain():
             self.link.to_device(msg, t_s)
+
+    def _deliver_direct(self, msgs: list[can.Message], t_s: float) -> None:
+        """What the link does with ``msgs`` entering at ``t_s`` while
+        :meth:`FaultLink.passthrough` holds: each reaches the actuator at once and its reply
+        goes onto the bus at once (the order, stamps and counts the queue would give)."""
+        link, act = self.link, self.actuator
+        for msg in msgs:
+            now = link.direct_to_device(t_s)
+            reply = act.reply_to(msg, now)
+            if reply is not None:
+                self._emit([reply], link.direct_to_host(now))
 
     def _deliver(self, until_s: float) -> None:
         while self.link.next_due() <= until_s + 1e-12:
@@ -266,8 +340,12 @@ class Bench:
 
     # -- scenario events and fault windows ---------------------------------------------------
     def _apply_windows(self, t_s: float) -> None:
-        if not self._has_windows:
-            return
+        if not self._has_windows or self._windows_from <= t_s < self._windows_until:
+            return  # no window opens or closes in between: the same calls as last time
+        edges = self._window_edges
+        k = bisect.bisect_right(edges, t_s)  # edges[k - 1] <= t_s < edges[k]
+        self._windows_from = edges[k - 1] if k > 0 else -math.inf
+        self._windows_until = edges[k] if k < len(edges) else math.inf
         link, act = self.link, self.actuator
         for i, f in enumerate(link.faults):
             if f.kind == "actuator_reboot":
@@ -297,7 +375,45 @@ class Bench:
         if standing != self.walker.state.standing:
             self.walker.set_standing(standing)
 
-    def _sensor_frames(self, t_s: float) -> None:
+    def _sensor_frames(self, t_s: float, direct: bool) -> None:
+        """Frames of the sensors due at ``t_s`` (state: ``plant.last_q``/``last_v``), into the
+        link, or (``direct``: :meth:`FaultLink.passthrough` holds) onto the bus at once."""
+        if self._sensor_faults and any(f.start_s <= t_s < f.end_s for f in self._sensor_faults):
+            self._sensor_frames_general(t_s, direct)
+            return
+        # the _sensor_truth() entries, filled as the sensors due need them (the foot part only
+        # when the foot sensor is due)
+        truth: list[float] | None = None
+        foot_done = False
+        out: list[can.Message] = []
+        for emu, idx, heel_mask, toe_mask, foot, needs_foot in self._sensor_fast:
+            if not t_s + 1e-12 >= emu.next_due_s:  # emu.due(t_s)
+                continue
+            if truth is None:
+                q, v = self.plant.last_q, self.plant.last_v
+                prm = self.plant.params
+                truth = [prm.cuff_stiffness_nm_rad * (q[2] - q[1]) + prm.cuff_damping_nms_rad
+                         * (v[2] - v[1]), 0.0, 0.0, q[0], v[0], 0.0, 0.0]
+            status = 0
+            if needs_foot:
+                if not foot_done:
+                    truth[1], truth[2], truth[5], truth[6] = self._foot_truth()
+                    foot_done = True
+                if foot:
+                    if truth[5] > 0.5:
+                        status |= heel_mask
+                    if truth[6] > 0.5:
+                        status |= toe_mask
+            msg = emu.frame_values([truth[i] for i in idx], t_s, status)
+            if direct:
+                out.append(msg)
+            else:
+                self.link.to_host(msg, t_s, emu.role)
+        if out:  # direct: all at t_s, in order
+            self._emit(out, self.link.direct_to_host(t_s, len(out)))
+
+    def _sensor_frames_general(self, t_s: float, direct: bool) -> None:
+        """:meth:`_sensor_frames` while a sensor fault is active (the emulators' general path)."""
         truth: dict[str, float] | None = None
         for emu, role, sources in self._sensor_plan:
             if not t_s + 1e-12 >= emu.next_due_s:  # emu.due(t_s)
@@ -326,7 +442,10 @@ class Bench:
                                 spikes=spikes)
             else:
                 msg = emu.frame(values, t_s, flags=flags)
-            self.link.to_host(msg, t_s, role)
+            if direct:
+                self._send(msg, self.link.direct_to_host(t_s))
+            else:
+                self.link.to_host(msg, t_s, role)
 
     # -- time --------------------------------------------------------------------------------
     def step(self, dt_s: float | None = None) -> None:
@@ -340,6 +459,11 @@ class Bench:
            the state, the walker its muscle torque, the plant advances, and sensors whose
            period has come sample the new state;
         3. at the end every frame due by ``t + dt_s`` is on the bus.
+
+        While no fault acts on frames in the link during the step and its queue is empty
+        (:meth:`FaultLink.passthrough`; unless :attr:`direct_path` is False), every frame is
+        handed straight through instead of queued: the same frames, order, stamps and
+        counters (tested against the queue for every fault kind).
         """
         if self._closed:
             raise InputError("the bench is closed", key="bench")
@@ -349,35 +473,47 @@ class Bench:
         n = max(1, round(dt / self.h_s))
         h = dt / n
         t_start = self.t_s
-        self._receive(t_start)
+        link = self.link
+        # nothing in the link's way from t_start to the end of the step: frames go straight
+        # through (the same frames, order, stamps and counts as through the queue)
+        direct = self.direct_path and link.passthrough(t_start, t_start + dt)
+        if direct:
+            msgs = self._drain()
+            self._apply_windows(t_start)
+            self._deliver_direct(msgs, t_start)
+        else:
+            self._receive(t_start)
         plant, walker, act = self.plant, self.walker, self.actuator
+        feedforward = walker.params.feedforward
         for i in range(n):
             ts = t_start + i * h
-            self._apply_windows(ts)
-            self._deliver(ts)
+            if not direct:
+                self._apply_windows(ts)
+                self._deliver(ts)
+            elif i:
+                self._apply_windows(ts)
             if self._has_spontaneous:  # error frames, unknown ids, bus-off marks
-                for t_sp, msg in self.link.spontaneous(ts, ts + h):
+                for t_sp, msg in link.spontaneous(ts, ts + h):
                     self._send(msg, t_sp)
             # python floats of the state (the same IEEE values as the numpy scalars)
-            _, q1, q2 = plant.state.q.tolist()
-            _, v1, v2 = plant.state.v.tolist()
-            act.set_kinematics(q2, v2)
+            q = plant.state.q.tolist()
+            v = plant.state.v.tolist()
+            act.theta_rad, act.omega_rad_s = q[2], v[2]  # act.set_kinematics(q2, v2)
             tau_act = act.output_torque(h)
-            hip = walker.hip()
-            if walker.params.feedforward:
-                ff = plant.knee_feedforward(hip, walker.knee_reference())
-            else:
-                ff = 0.0
-            tau_m = walker.muscle_torque(q1, v1, ff)
+            kin = walker.kinematics()
+            hip, knee = kin[0], kin[1]
+            ff = plant.knee_feedforward(hip, knee) if feedforward else 0.0
+            tau_m = walker.muscle_torque(q[1], v[1], ff, knee)
             t_end = ts + h
-            tau_int = plant.step(h, hip=hip, tau_muscle_nm=tau_m, tau_actuator_nm=tau_act)
-            walker.advance(h, t_end, tau_int)
-            self._tau_act, self._tau_muscle = float(tau_act), float(tau_m)
+            tau_int = plant.advance(h, q, v, hip, tau_m, tau_act)
+            walker.advance(h, t_end, tau_int, kin)
+            self._tau_act, self._tau_muscle = tau_act, tau_m
             self.t_s = t_end
-            self._sensor_frames(t_end)
+            self._sensor_frames(t_end, direct)
         self._k += n
         self.t_s = t_start + dt
-        self._deliver(self.t_s)
+        if not direct:
+            self._deliver(self.t_s)
 
     def run(self, duration_s: float | None = None, *, clock: Clock | None = None) -> None:
         """Run alone for ``duration_s`` (default: the scenario's): lockstep as fast as possible

@@ -189,6 +189,9 @@ class FaultLink:
         self._silencers = self._by_kind["bus_silence"] + self._by_kind["bus_off"]
         self._traffic = [(i, f) for i, f in enumerate(self.faults)
                          if f.kind in ("frame_loss", "latency", "wrong_dlc")]
+        # the faults that act on frames in the link (everything else acts on the devices)
+        self._in_the_way = [f for f in self.faults if f.kind in (
+            "frame_loss", "latency", "wrong_dlc", "bus_silence", "bus_off")]
 
     # -- queries ------------------------------------------------------------------------------
     def active(self, kind: str, t_s: float) -> list[FaultSpec]:
@@ -205,6 +208,51 @@ class FaultLink:
 
     def bus_off(self, t_s: float) -> bool:
         return any(f.start_s <= t_s < f.end_s for f in self._by_kind["bus_off"])
+
+    def passthrough(self, t0_s: float, t1_s: float) -> bool:
+        """True when every frame entering in ``[t0_s, t1_s]`` would leave unchanged as soon as
+        :meth:`pop_due` is next called: the queue is empty and no loss, latency, wrong-DLC,
+        silence or bus-off window overlaps the interval (padded by 1 ns). Then a caller may
+        count each frame with :meth:`direct_to_device` / :meth:`direct_to_host` and hand it
+        on at once, instead of :meth:`to_device` / :meth:`to_host` and :meth:`pop_due`: the
+        same frames, due times, order and counters.
+
+        Why it is the same: with an empty queue, every frame queued so far had its due time
+        <= ``t0_s + 1e-12`` (the last :meth:`pop_due`); without those faults a frame entering
+        at ``t`` gets ``due = max(t, last due of its direction)`` (what the ``direct_*``
+        methods return), is not dropped, and the queue pops frames in entry order."""
+        if self._queue:
+            return False
+        lo, hi = t0_s - 1e-9, t1_s + 1e-9
+        for f in self._in_the_way:
+            if f.start_s <= hi and lo < f.end_s:
+                return False
+        return True
+
+    def direct_to_device(self, t_s: float) -> float:
+        """A frame from the bus entering at ``t_s`` and leaving at once (only while
+        :meth:`passthrough` holds): counted in and out; returns its due time."""
+        c = self.counters
+        c.to_device_in += 1
+        c.to_device_out += 1
+        last = self._last_due
+        due = last["to_device"]
+        if t_s > due:
+            last["to_device"] = due = t_s
+        return due
+
+    def direct_to_host(self, t_s: float, n: int = 1) -> float:
+        """``n`` frames from the devices entering at ``t_s`` and leaving at once (only while
+        :meth:`passthrough` holds): counted in and out; returns their due time (their
+        stamp; the same for all: the first one's, which the others cannot precede)."""
+        c = self.counters
+        c.to_host_in += n
+        c.to_host_out += n
+        last = self._last_due
+        due = last["to_host"]
+        if t_s > due:
+            last["to_host"] = due = t_s
+        return due
 
     # -- traffic ------------------------------------------------------------------------------
     def _enqueue(self, direction: str, msg: can.Message, t_s: float, target: str) -> None:

@@ -55,6 +55,7 @@ from exo_codmp.hw.codec import (
     uint_encoder,
 )
 from exo_codmp.hw.profiles import COMMAND_LAYOUTS, ActuatorProfile
+from sim_bench.transports import message
 
 __all__ = ["FIRMWARE_DT_S", "ActuatorEmulator", "FastCodec", "FirmwareCounters",
            "FirmwareParams"]
@@ -135,6 +136,14 @@ class FastCodec:
 
     def decode(self, data: bytes) -> MotorCommand | SpecialKind:
         """An 8-byte command payload -> setpoints (SI, joint frame) or the special kind."""
+        out = self.decode_fields(data)
+        if isinstance(out, SpecialKind):
+            return out
+        return MotorCommand(0, *out)
+
+    def decode_fields(self, data: bytes) -> tuple[float, float, float, float, float] | SpecialKind:
+        """:meth:`decode` without building the ``MotorCommand``: ``(p_rad, v_rad_s, kp, kd,
+        tau_ff_nm)`` (SI, joint frame) or the special kind. ``data`` must be ``bytes``."""
         kind = self._specials.get(data)
         if kind is not None:
             return kind
@@ -150,15 +159,24 @@ class FastCodec:
         pos, top, lo, span = self._t
         t = ((acc >> pos) & top) * span / top + lo
         d = self._d
-        return MotorCommand(0, d * p, d * v, kp, kd, d * t)
+        return d * p, d * v, kp, kd, d * t
 
     def encode_reply(self, *, motor_id: int, p_rad: float, v_rad_s: float, tau_nm: float,
                      temperature_c: float, error_code: int, bus_voltage_v: float
                      ) -> tuple[int, bytes]:
         """(arbitration id, payload) of the state reply, as ``make_reply`` builds it."""
-        d = self._d
-        if not (math.isfinite(p_rad) and math.isfinite(v_rad_s) and math.isfinite(tau_nm)):
+        p = self.profile
+        rid = self._reply_id if self._fixed_reply_id else p.reply_id_base + motor_id
+        return rid, self.reply_payload(motor_id, p_rad, v_rad_s, tau_nm, temperature_c,
+                                       error_code, bus_voltage_v)
+
+    def reply_payload(self, motor_id: int, p_rad: float, v_rad_s: float, tau_nm: float,
+                      temperature_c: float, error_code: int, bus_voltage_v: float) -> bytes:
+        """The payload of :meth:`encode_reply` (positional arguments, no id)."""
+        # finite <=> x - x == 0 (inf - inf and nan - nan are nan): one test for the three
+        if not (p_rad - p_rad) + (v_rad_s - v_rad_s) + (tau_nm - tau_nm) == 0.0:
             raise FrameError("non-finite state in the emulator", reason="range")
+        d = self._d
         pu = self._enc_p(d * p_rad)
         vu = self._enc_v(d * v_rad_s)
         if self._current:
@@ -171,16 +189,14 @@ class FastCodec:
             b6 = 0
             if self._temperature:
                 t = temperature_c + self._offset40
-                b6 = min(max(round(t), 0), 255)
+                b6 = round(t)
+                b6 = 0 if b6 < 0 else (255 if b6 > 255 else b6)  # min(max(round(t), 0), 255)
             elif self._enc_volt is not None:
                 b6 = self._enc_volt(bus_voltage_v)
             acc = (acc << 8) | b6
         if dlc == 8:
             acc = (acc << 8) | (error_code & 0xFF if self._error_byte else 0)
-        out = acc.to_bytes(dlc if dlc >= 7 else 6, "big")
-        p = self.profile
-        rid = self._reply_id if self._fixed_reply_id else p.reply_id_base + motor_id
-        return rid, out
+        return acc.to_bytes(dlc if dlc >= 7 else 6, "big")
 
 
 @dataclass
@@ -227,6 +243,17 @@ class ActuatorEmulator:
         self.torque_range_wire_nm = (lo, hi)
         self.counters = FirmwareCounters()
         self._fast = FastCodec(profile)
+        # per-profile constants of the hot path (the profile and params are frozen)
+        self._reply_id = reply_id(profile, self.motor_id)
+        self._reply_ext = profile.reply_extended
+        self._command_ext = profile.command_extended
+        self._command_timeout_s = profile.command_timeout_s
+        self._direction = profile.axis_direction
+        self._amps_div = profile.torque_constant_nm_per_a * profile.gear_ratio
+        self._over_c = profile.over_temperature_c
+        self._bus_voltage_v = self.params.bus_voltage_v
+        self._keep_dt = math.nan
+        self._keep = 1.0
         #: Decode/encode through ``exo_codmp.hw.codec`` itself (slower) instead of FastCodec.
         self.use_codec = False
         self.t_s = 0.0
@@ -284,12 +311,13 @@ class ActuatorEmulator:
         p = self.profile
         self.counters.replies += 1
         if not self.use_codec:
-            rid, data = self._fast.encode_reply(
-                motor_id=self.motor_id, p_rad=self.position_rad, v_rad_s=self.omega_rad_s,
-                tau_nm=self.tau_nm, temperature_c=self.temperature_c,
-                error_code=self.error_code, bus_voltage_v=self.params.bus_voltage_v)
-            return can.Message(arbitration_id=rid, data=data, dlc=len(data),
-                               is_extended_id=p.reply_extended, timestamp=now_s)
+            data = self._fast.reply_payload(
+                self.motor_id, self.theta_rad - self.zero_offset_rad, self.omega_rad_s,
+                self.tau_nm, self.temperature_c,
+                self.injected_error or (ERROR_OVER_TEMPERATURE if self.over_temperature else 0),
+                self._bus_voltage_v)  # the error code: self.error_code
+            return message(now_s, self._reply_id, self._reply_ext, False, False, None,
+                           len(data), data)
         frame = make_reply(
             p, motor_id=self.motor_id, p_rad=self.position_rad, v_rad_s=self.omega_rad_s,
             tau_nm=self.tau_nm,
@@ -305,98 +333,105 @@ class ActuatorEmulator:
 
     def on_frame(self, msg: can.Message, now_s: float) -> list[can.Message]:
         """Handle one received frame at ``now_s``; return the frames to send (0 or 1 reply)."""
-        if not self.addressed(msg):
-            return []
+        reply = self.reply_to(msg, now_s)
+        return [] if reply is None else [reply]
+
+    def reply_to(self, msg: can.Message, now_s: float) -> can.Message | None:
+        """:meth:`on_frame` with the reply itself (None: no reply)."""
+        if (msg.arbitration_id != self.command_id or msg.is_error_frame
+                or msg.is_remote_frame or bool(msg.is_extended_id) != self._command_ext):
+            return None  # not addressed to it
         self.counters.frames_rx += 1
-        if self.silent(now_s):
+        if not self.powered or now_s < self.blackout_until_s:  # self.silent(now_s)
             self.counters.ignored_silent += 1
-            return []
+            return None
         data = bytes(msg.data)
-        cmd: MotorCommand | SpecialCommand | SpecialKind
+        cmd: MotorCommand | SpecialCommand | SpecialKind | tuple[float, float, float, float,
+                                                                 float]
         if len(data) != 8:
             self.counters.malformed += 1
-            return [self.reply(now_s)]
+            return self.reply(now_s)
         if self.use_codec:
             try:
                 cmd = parse_command(self.profile, msg.arbitration_id, data)
             except FrameError:
                 self.counters.malformed += 1
-                return [self.reply(now_s)]
+                return self.reply(now_s)
+            if isinstance(cmd, MotorCommand):
+                cmd = (cmd.p_rad, cmd.v_rad_s, cmd.kp, cmd.kd, cmd.tau_ff_nm)
         else:
-            cmd = self._fast.decode(data)
+            cmd = self._fast.decode_fields(data)
+        if type(cmd) is tuple:
+            if not self.motor_mode:
+                self.counters.commands_ignored += 1
+            else:
+                self.counters.commands += 1
+                self.p_des, self.v_des, self.kp, self.kd, self.t_ff = cmd
+                self.last_command_s = now_s
+                self.timed_out = False
+            return self.reply(now_s)
         if isinstance(cmd, SpecialCommand):
             cmd = cmd.kind
-        if isinstance(cmd, SpecialKind):
-            self.counters.special += 1
-            if cmd is SpecialKind.ENTER:
-                if not self.motor_mode:
-                    self.last_command_s = now_s  # the watchdog counts from entering
-                self.motor_mode = True
-            elif cmd is SpecialKind.EXIT:
-                self.motor_mode = False
-                self.p_des = self.v_des = self.kp = self.kd = self.t_ff = 0.0
-                self.tau_nm = 0.0
-            else:  # ZERO
-                self.zero_offset_rad = self.theta_rad
-                out = [self.reply(now_s)]
-                self.blackout_until_s = now_s + self.profile.zero_blackout_s
-                self.tau_nm = 0.0
-                return out
-            return [self.reply(now_s)]
-        self._apply(cmd, now_s)
-        return [self.reply(now_s)]
-
-    def _apply(self, cmd: MotorCommand, now_s: float) -> None:
-        if not self.motor_mode:
-            self.counters.commands_ignored += 1
-            return
-        self.counters.commands += 1
-        self.p_des, self.v_des = cmd.p_rad, cmd.v_rad_s
-        self.kp, self.kd, self.t_ff = cmd.kp, cmd.kd, cmd.tau_ff_nm
-        self.last_command_s = now_s
-        self.timed_out = False
+        self.counters.special += 1
+        if cmd is SpecialKind.ENTER:
+            if not self.motor_mode:
+                self.last_command_s = now_s  # the watchdog counts from entering
+            self.motor_mode = True
+        elif cmd is SpecialKind.EXIT:
+            self.motor_mode = False
+            self.p_des = self.v_des = self.kp = self.kd = self.t_ff = 0.0
+            self.tau_nm = 0.0
+        else:  # ZERO
+            self.zero_offset_rad = self.theta_rad
+            out = self.reply(now_s)
+            self.blackout_until_s = now_s + self.profile.zero_blackout_s
+            self.tau_nm = 0.0
+            return out
+        return self.reply(now_s)
 
     # -- firmware loop -----------------------------------------------------------------------
     def output_torque(self, dt_s: float) -> float:
         """Advance the firmware by ``dt_s`` from ``self.t_s`` and return the output torque
         (N m, joint frame) it applies over that step (state from :meth:`set_kinematics`)."""
-        prm = self.params
         t_end = self.t_s + dt_s
         tau = 0.0
         if self.powered and self.t_s >= self.blackout_until_s and self.motor_mode:
             if (not self.timed_out and self.t_s - self.last_command_s
-                    > self.profile.command_timeout_s):
+                    > self._command_timeout_s):
                 self.p_des = self.v_des = self.kp = self.kd = self.t_ff = 0.0
                 self.timed_out = True
                 self.counters.timeouts += 1
-            cycles = dt_s / prm.firmware_dt_s
-            keep = _FILTER_KEEP ** cycles
+            if dt_s != self._keep_dt:  # the filter factor 0.9^cycles, per step length
+                self._keep_dt = dt_s
+                self._keep = _FILTER_KEEP ** (dt_s / self.params.firmware_dt_s)
+            keep = self._keep
             # Zero-order hold: the torque at the start of the step, then the filter advances.
-            tau = (self.kp * (self.p_des - self.position_rad)
+            tau = (self.kp * (self.p_des - (self.theta_rad - self.zero_offset_rad))
                    + self.kd * (self.v_des - self.omega_rad_s) + self.t_ff_filtered)
             self.t_ff_filtered = keep * self.t_ff_filtered + (1.0 - keep) * self.t_ff
-            d = self.profile.axis_direction
+            d = self._direction
             lo, hi = self.torque_range_wire_nm
-            tau = d * min(hi, max(lo, d * tau))
+            x = d * tau
+            x = x if x > lo else lo  # max(lo, x)
+            tau = d * (x if x < hi else hi)  # d * min(hi, max(lo, d * tau))
             if self.over_temperature or self.injected_error:
                 tau = 0.0
         elif not self.motor_mode:
             self.t_ff_filtered = 0.0
         self.tau_nm = tau
-        self._thermal(dt_s, tau)
+        # the winding temperature: C dT/dt = I^2 R - (T - T_amb) / R_th
+        prm = self.params
+        amps = abs(tau) / self._amps_div
+        heat = amps * amps * prm.winding_resistance_ohm
+        temp = self.temperature_c
+        cool = (temp - prm.ambient_c) / prm.thermal_resistance_k_w
+        self.temperature_c = temp = temp + dt_s * (heat - cool) / prm.thermal_capacity_j_k
+        if temp > self._over_c:
+            self.over_temperature = True
+        elif temp < self._over_c - 10.0:
+            self.over_temperature = False
         self.t_s = t_end
         return tau
-
-    def _thermal(self, dt_s: float, tau_nm: float) -> None:
-        prm, p = self.params, self.profile
-        amps = abs(tau_nm) / (p.torque_constant_nm_per_a * p.gear_ratio)
-        heat = amps * amps * prm.winding_resistance_ohm
-        cool = (self.temperature_c - prm.ambient_c) / prm.thermal_resistance_k_w
-        self.temperature_c += dt_s * (heat - cool) / prm.thermal_capacity_j_k
-        if self.temperature_c > p.over_temperature_c:
-            self.over_temperature = True
-        elif self.temperature_c < p.over_temperature_c - 10.0:
-            self.over_temperature = False
 
     def step(self, dt_s: float, load_torque: float = 0.0) -> float:
         """Standalone output: rotor + gearbox inertia, friction and an external load torque

@@ -143,6 +143,20 @@ class PlantState:
     v: np.ndarray
 
 
+class _StepConstants:
+    """The parameters :meth:`LegPlant.advance` reads, as plain attributes (params are frozen)."""
+
+    def __init__(self, p: PlantParams) -> None:
+        self.k_cuff = p.cuff_stiffness_nm_rad
+        self.d_cuff = p.cuff_damping_nms_rad
+        self.k_lim = p.knee_limit_stiffness_nm_rad
+        self.d_lim = p.knee_limit_damping_nms_rad
+        self.q_lo = p.knee_min_rad
+        self.q_hi = p.knee_max_rad
+        self.f_visc = p.friction_viscous_nms_rad
+        self.f_coul = p.friction_coulomb_nm
+
+
 def _add_segment(model: pin.Model, joint_id: int, seg: Segment, offset_z: float = 0.0) -> None:
     """Attach ``seg`` to ``joint_id`` hanging down (-z) from the joint, starting at ``offset_z``."""
     lever = np.array([0.0, 0.0, offset_z - seg.com_from_proximal_m])
@@ -187,7 +201,12 @@ class LegPlant:
         self._ha = np.zeros(2)
         self.state = PlantState(q=np.zeros(3), v=np.zeros(3))
         self._tau0 = np.zeros(3)
-        self._tau1 = np.zeros(3)
+        self._tau1 = np.array([1.0, 0.0, 0.0])
+        self._consts = _StepConstants(p)
+        #: The state after the last :meth:`step` as Python floats ``(hip, knee_h, knee_x)``
+        #: (``state.q`` / ``state.v`` are the reference: a caller may change them).
+        self.last_q: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.last_v: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.last_interaction_nm = 0.0
         self.last_hip_torque_nm = 0.0
 
@@ -268,25 +287,48 @@ class LegPlant:
         tau_actuator_nm:
             Actuator output torque on the exoskeleton joint (+ = flexion, joint frame).
         """
-        p = self.params
+        return self.advance(h_s, self.state.q.tolist(), self.state.v.tolist(), hip,
+                            tau_muscle_nm, tau_actuator_nm)
+
+    def advance(
+        self,
+        h_s: float,
+        q_now: list[float] | tuple[float, float, float],
+        v_now: list[float] | tuple[float, float, float],
+        hip: tuple[float, float, float] | None,
+        tau_muscle_nm: float,
+        tau_actuator_nm: float,
+    ) -> float:
+        """:meth:`step` with the current state given as Python floats: ``q_now``, ``v_now``
+        MUST be ``state.q.tolist()``, ``state.v.tolist()`` (a caller that has them passes them
+        instead of converting the arrays again; only the prescribed hip entries are written
+        into the arrays before the forward dynamics). Returns the cuff torque (N m)."""
+        c = self._consts
         q, v = self.state.q, self.state.v
-        q0, q1, q2 = q.tolist()
-        v0, v1, v2 = v.tolist()
+        q0, q1, q2 = q_now
+        v0, v1, v2 = v_now
         if hip is None:
             v0 = 0.0
             a_hip = 0.0
         else:
             q0, v0, a_hip = hip
-        tau_int = p.cuff_stiffness_nm_rad * (q2 - q1) + p.cuff_damping_nms_rad * (v2 - v1)
-        tau_h = tau_muscle_nm + tau_int + self._limit_torque(q1, v1)
-        tau_x = tau_actuator_nm - tau_int + self.friction_torque(v2) + self._limit_torque(q2, v2)
-        q[0], q[1], q[2] = q0, q1, q2
-        v[0], v[1], v[2] = v0, v1, v2
+        k_lim, d_lim, q_lo, q_hi = c.k_lim, c.d_lim, c.q_lo, c.q_hi
+        tau_int = c.k_cuff * (q2 - q1) + c.d_cuff * (v2 - v1)
+        # _limit_torque(q1, v1) and friction_torque(v2) + _limit_torque(q2, v2), inline
+        lim_h = (-k_lim * (q1 - q_hi) - (d_lim * v1) if q1 > q_hi else
+                 -k_lim * (q1 - q_lo) - (d_lim * v1) if q1 < q_lo else 0.0)
+        lim_x = (-k_lim * (q2 - q_hi) - (d_lim * v2) if q2 > q_hi else
+                 -k_lim * (q2 - q_lo) - (d_lim * v2) if q2 < q_lo else 0.0)
+        tau_h = tau_muscle_nm + tau_int + lim_h
+        tau_x = (tau_actuator_nm - tau_int
+                 + (-c.f_visc * v2 - c.f_coul * math.tanh(v2 / 0.05)) + lim_x)
+        q[0] = q0  # the prescribed hip; q[1], q[2], v[1], v[2] hold q1, q2, v1, v2
+        v[0] = v0
         t0 = self._tau0
-        t0[0], t0[1], t0[2] = 0.0, tau_h, tau_x
+        t0[1], t0[2] = tau_h, tau_x  # t0[0] stays 0
         a00, a01, a02 = pin.aba(self.model, self.data, q, v, t0).tolist()
         t1 = self._tau1
-        t1[0], t1[1], t1[2] = 1.0, tau_h, tau_x
+        t1[1], t1[2] = tau_h, tau_x  # t1[0] stays 1
         a10, a11, a12 = pin.aba(self.model, self._data1, q, v, t1).tolist()
         tau_hip = (a_hip - a00) / (a10 - a00)  # a10 - a00 = (M^-1)_00 > 0
         v1 += h_s * (a01 + tau_hip * (a11 - a01))
@@ -298,9 +340,11 @@ class LegPlant:
             q0 += h_s * v0
         q[0], q[1], q[2] = q0, q1, q2
         v[0], v[1], v[2] = v0, v1, v2
+        self.last_q = (q0, q1, q2)
+        self.last_v = (v0, v1, v2)
         self.last_hip_torque_nm = tau_hip
-        self.last_interaction_nm = float(tau_int)
-        return float(tau_int)
+        self.last_interaction_nm = tau_int
+        return tau_int
 
     # -- energy -----------------------------------------------------------------------------
     def energy(self) -> float:

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from types import MappingProxyType
 from typing import Literal
 
 import can
@@ -32,6 +33,7 @@ import numpy as np
 from exo_codmp.errors import InputError
 from exo_codmp.hw.codec import make_sensor_frame
 from exo_codmp.hw.profiles import SensorProfile
+from sim_bench.transports import message
 
 __all__ = ["FAULT_FLAGS", "SIGNAL_SOURCES", "NoiseSource", "SensorEmulator"]
 
@@ -47,22 +49,27 @@ SIGNAL_SOURCES: dict[str, str] = {
 FAULT_FLAGS = ("sensor_fault", "amplifier_fault")
 
 
+def _inside(smin: float, smax: float, offset: float, scale: float, lo: int, hi: int) -> bool:
+    """Whether ``round((x - offset) / scale)`` stays in ``[lo, hi]`` for every ``x`` in
+    ``[smin, smax]`` (the rounded map is monotonic, so its ends decide)."""
+    ends = (round((smin - offset) / scale), round((smax - offset) / scale))
+    return lo <= min(ends) and max(ends) <= hi
+
+
 class NoiseSource:
     """Seeded Gaussian noise drawn in blocks (deterministic for a seed)."""
 
     def __init__(self, seed: int, stream: int, block: int = 4096) -> None:
         self._rng = np.random.default_rng([int(seed), int(stream)])
         self._block = block
-        self._buf: list[float] = []
-        self._i = 0
+        self._it: Iterator[float] = iter(())
 
     def normal(self) -> float:
-        if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal(self._block).tolist()
-            self._i = 0
-        x = self._buf[self._i]
-        self._i += 1
-        return x
+        try:
+            return next(self._it)
+        except StopIteration:  # the next block, drawn when first needed
+            self._it = iter(self._rng.standard_normal(self._block).tolist())
+            return next(self._it)
 
 
 class SensorEmulator:
@@ -92,7 +99,8 @@ class SensorEmulator:
         self.next_due_s = self.period_s
         self.counter = 0
         self.frames = 0
-        self.noise_std = dict(noise_std or {})
+        #: Per-signal noise standard deviation (read-only: the fast path holds it per signal).
+        self.noise_std: Mapping[str, float] = MappingProxyType(dict(noise_std or {}))
         self._noise = NoiseSource(seed, stream)
         self._stuck: tuple[dict[str, float], frozenset[str], int] | None = None
         self._status = profile.status_signal
@@ -118,6 +126,38 @@ class SensorEmulator:
                         else 0, sg.name, sg.start_byte, sg.start_byte + sg.bits // 8, sg.signed,
                         sg.scale, sg.offset, *sg.raw_range, sg.min, sg.max)
                        for sg in profile.signals]
+        # frame_values: the value signals in signal_names order (slot in frame order, noise
+        # std, offset, scale, lowest raw or None when [min, max] maps inside the raw range,
+        # highest raw, min, max)
+        self._fast_values = [
+            (slot, self.noise_std.get(name, 0.0), offset, scale,
+             None if _inside(smin, smax, offset, scale, lo, hi) else int(lo), int(hi),
+             smin, smax)
+            for slot, (kind, name, _a, _b, _signed, scale, offset, lo, hi, smin,
+                       smax) in enumerate(self._plain) if kind == 0]
+        # the status and counter with identity scaling (every bundled profile) are written
+        # directly: _status_counter = (status slot, its lowest and highest raw, counter slot,
+        # counter modulus), slot -1: none or another scaling; those go through _fast_codes
+        # (slot, is the counter, offset, scale, lowest raw, highest raw, counter modulus)
+        status_slot, status_raw, counter_slot, counter_mod = -1, (0, 0), -1, 1
+        self._fast_codes: list[tuple[int, bool, float, float, int, int, int]] = []
+        for slot, (kind, _name, a, b, _signed, scale, offset, lo, hi, _smin,
+                   _smax) in enumerate(self._plain):
+            if kind == 0:
+                continue
+            mod = 1 << (8 * (b - a))
+            ident = scale == 1.0 and offset == 0.0
+            if kind == 1 and ident:
+                status_slot, status_raw = slot, (int(lo), int(hi))
+            elif kind == 2 and ident and lo <= 0 and hi >= mod - 1:
+                counter_slot, counter_mod = slot, mod
+            else:
+                self._fast_codes.append((slot, kind == 2, offset, scale, int(lo), int(hi), mod))
+        self._status_counter = (status_slot, *status_raw, counter_slot, counter_mod)
+        self._raws = [0] * len(self._plain)
+        self._value_names = [sg.name for sg in self._value_signals]
+        self._arbitration_id = profile.arbitration_id
+        self._extended = profile.extended
         # the whole frame as one struct when the signals are 1/2/4/8-byte fields in byte order
         # without overlap (every bundled profile); else int.to_bytes per signal
         codes = {(1, False): "B", (1, True): "b", (2, False): "H", (2, True): "h",
@@ -227,32 +267,56 @@ class SensorEmulator:
                      flags: Iterable[str]) -> can.Message:
         """:meth:`frame` without a fault: the same noise draws, saturation, rounding and bytes
         (tested against the general path), in one pass over the signals."""
-        self.next_due_s += self.period_s
-        if self.next_due_s <= t_s:  # fell behind (real time): skip, do not burst
-            self.next_due_s = t_s + self.period_s
-        self._stuck = None
-        counter = (self.counter + 1) & 0xFFFFFFFF
         status = 0
         bits = self._flag_bits
         for name in flags:
             bit = bits.get(name)
             if bit is not None:
                 status |= 1 << bit
-        noise = self.noise_std
-        raws = []
-        for kind, name, a, b, _signed, scale, offset, lo, hi, smin, smax in self._plain:
-            if kind == 0:
-                x = float(values[name])
-                std = noise.get(name, 0.0)
-                if std > 0.0:
-                    x += std * self._noise.normal()
-                x = min(smax, max(smin, x))
-            elif kind == 1:
-                x = float(status)
-            else:
-                x = int(float(counter)) % (1 << (8 * (b - a)))
+        return self.frame_values([float(values[name]) for name in self._value_names], t_s,
+                                 status)
+
+    def flag_mask(self, name: str) -> int:
+        """The status bit field with only flag ``name`` set (0 if the profile has no such flag)."""
+        bit = self._flag_bits.get(name)
+        return 0 if bit is None else 1 << bit
+
+    def frame_values(self, values: Sequence[float], t_s: float, status: int = 0) -> can.Message:
+        """The fault-free :meth:`frame` from the value signals' SI values (Python floats) in
+        :attr:`signal_names` order and the status bit field ``status`` (``flag_mask`` of each
+        flag set, OR-ed): the same noise draws, saturation, rounding and bytes as the general
+        path (tested), with the per-signal constants computed once per profile."""
+        if self.use_codec:  # through make_sensor_frame: the general path
+            flags = [name for name, bit in self._flag_bits.items() if status >> bit & 1]
+            return self.frame(dict(zip(self._value_names, values, strict=True)), t_s,
+                              flags=flags)
+        due = self.next_due_s + self.period_s
+        # fell behind (real time): skip, do not burst
+        self.next_due_s = due if due > t_s else t_s + self.period_s
+        self._stuck = None
+        counter = (self.counter + 1) & 0xFFFFFFFF
+        normal = self._noise.normal
+        raws = self._raws  # frame order; every slot is overwritten below
+        for (slot, std, offset, scale, lo, hi, smin, smax), x in zip(self._fast_values, values,
+                                                                     strict=True):
+            if std > 0.0:  # self.noise_std.get(name, 0.0)
+                x += std * normal()
+            x = x if x > smin else smin  # min(smax, max(smin, x))
+            x = x if x < smax else smax
             raw = round((x - offset) / scale)
-            raws.append(int(lo if raw < lo else hi if raw > hi else raw))
+            # clamped to the raw range, unless [min, max] maps inside it (raw is monotonic)
+            raws[slot] = raw if lo is None else lo if raw < lo else hi if raw > hi else raw
+        slot, lo, hi, cslot, mod = self._status_counter
+        if slot >= 0:  # status, identity scaling: raw = round(float(status)) = status
+            raws[slot] = lo if status < lo else hi if status > hi else status
+        if cslot >= 0:  # counter, identity scaling, raw range holding [0, mod): counter % mod
+            raws[cslot] = counter % mod
+        for slot, is_counter, offset, scale, lo, hi, mod in self._fast_codes:  # other scalings
+            if is_counter:  # int(float(counter)) % 2^bits (exact: counter < 2^32)
+                raw = round((counter % mod - offset) / scale)
+            else:
+                raw = round((float(status) - offset) / scale)
+            raws[slot] = lo if raw < lo else hi if raw > hi else raw
         st = self._struct
         if st is not None:
             data = st.pack(*raws)
@@ -263,5 +327,5 @@ class SensorEmulator:
             data = bytes(buf)
         self.counter = counter
         self.frames += 1
-        return can.Message(arbitration_id=self.profile.arbitration_id, data=data,
-                           dlc=len(data), is_extended_id=self.profile.extended, timestamp=t_s)
+        return message(t_s, self._arbitration_id, self._extended, False, False, None,
+                       len(data), data)

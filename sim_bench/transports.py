@@ -30,6 +30,7 @@ import inspect
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import can
@@ -39,7 +40,7 @@ from exo_codmp.runtime.clock import Clock, MonotonicClock, SimulatedClock
 from sim_bench.netns import in_private_netns
 
 __all__ = ["INTERFACES", "LOCKSTEP_INTERFACE", "LockstepBus", "TransportError", "make_clock",
-           "open_bench_bus", "udp_refusal"]
+           "message", "open_bench_bus", "udp_refusal"]
 
 #: The in-process lockstep transport's interface name (:class:`LockstepBus`).
 LOCKSTEP_INTERFACE = "sim_lockstep"
@@ -103,6 +104,21 @@ _MESSAGE_FIELDS = ["timestamp", "arbitration_id", "is_extended_id", "is_remote_f
 #: can.Message's leading parameters are the fields above, in this order (python-can 4.x)
 _POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:13] == _MESSAGE_FIELDS
 _channels_lock = threading.Lock()
+
+
+def _message_by_keyword(timestamp: float, arbitration_id: int, is_extended_id: bool,
+                        is_remote_frame: bool, is_error_frame: bool, channel: Any, dlc: int,
+                        data: bytes) -> can.Message:  # pragma: no cover - another python-can
+    return can.Message(timestamp=timestamp, arbitration_id=arbitration_id,
+                       is_extended_id=is_extended_id, is_remote_frame=is_remote_frame,
+                       is_error_frame=is_error_frame, channel=channel, dlc=dlc, data=data)
+
+
+#: ``message(timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
+#: channel, dlc, data)``: ``can.Message`` called by position where python-can's signature
+#: has these leading parameters (half the cost of the keyword call), else by keyword.
+message: Callable[[float, int, bool, bool, bool, Any, int, bytes], can.Message] = (
+    can.Message if _POSITIONAL else _message_by_keyword)
 
 
 class LockstepBus(can.BusABC):
@@ -174,6 +190,39 @@ class LockstepBus(can.BusABC):
             if bus._waiting:
                 with bus._cond:
                     bus._cond.notify()
+
+    def send_owned(self, msgs: Sequence[can.Message]) -> None:
+        """:meth:`send` of each of ``msgs`` in order, for a sender that hands them over and
+        never reads or changes them again (the bench: every frame it sends is built for that
+        one send). The receivers get what :meth:`send` gives them (the same fields, ``data`` a
+        ``bytearray`` no other receiver holds); when there is only one receiver (bench and
+        controller alone on the channel) it gets each message itself, its ``timestamp``,
+        ``channel`` and ``is_rx`` set as :meth:`send` sets them, instead of a copy; with more
+        (a sniffer) or ``receive_own_messages``, copies as :meth:`send`. A closed bus raises
+        before anything is sent."""
+        if not self._open:
+            self._check_if_open()  # raises
+        peers = self._peers
+        if len(peers) != 2 or self.receive_own_messages:
+            for msg in msgs:  # a sniffer too, or own messages: copies
+                self.send(msg)
+            return
+        bus = peers[1] if peers[0] is self else peers[0]
+        queue = bus._queue
+        channel = self.channel_id
+        stamp = not self.preserve_timestamps
+        for msg in msgs:
+            if type(msg.data) is not bytearray:  # not as can.Message makes it: a copy
+                self.send(msg)
+                continue
+            if stamp:
+                msg.timestamp = time.time()
+            msg.channel = channel
+            msg.is_rx = True
+            queue.append(msg)
+        if bus._waiting:
+            with bus._cond:
+                bus._cond.notify()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         # fast path of BusABC.recv: a frame waiting and no filters to apply

@@ -133,6 +133,7 @@ def _eval_series(phi: float) -> tuple[float, float, float, float, float, float]:
 
 
 _TABLE_N = 4096
+_TABLE_SCALE = _TABLE_N / _TWO_PI
 _TABLE = [_eval_series(_TWO_PI * i / _TABLE_N) for i in range(_TABLE_N + 1)]
 
 
@@ -141,7 +142,7 @@ def _eval_both(phi: float) -> tuple[float, float, float, float, float, float]:
 
     Linear interpolation in a 4096-point table of the Fourier series (error < 1e-5 on values and
     derivatives): five times cheaper than summing the series at every internal step."""
-    x = (phi % _TWO_PI) * (_TABLE_N / _TWO_PI)
+    x = (phi % _TWO_PI) * _TABLE_SCALE
     i = int(x)
     if i >= _TABLE_N:
         i = _TABLE_N - 1
@@ -273,15 +274,27 @@ class Walker:
     def phase_fraction(self) -> float:
         return (self.state.phase_rad % _TWO_PI) / _TWO_PI
 
-    def _kinematics(self) -> tuple[tuple[float, float, float], tuple[float, float, float],
-                                   float, float]:
-        """Hip (q, v, a), knee reference (q, v, a), knee shape s and ds/dphi; cached per
-        phase/amplitude/blend so one internal step evaluates the Fourier series once."""
+    def kinematics(self) -> tuple[tuple[float, float, float], tuple[float, float, float],
+                                  float, float]:
+        """``(hip (q, v, a), knee reference (q, v, a), s, ds/dphi)`` at the current state:
+        what :meth:`hip`, :meth:`knee_reference`, :meth:`muscle_torque` and :meth:`advance`
+        use; cached per phase/amplitude/blend/rate so one internal step evaluates the gait
+        shapes once."""
         p, s = self.params, self.state
         key = (s.phase_rad, s.amplitude_rad, s.walk_scale, self.last_phase_rate)
         if key == self._cache_key and self._cache is not None:
             return self._cache
-        hy, hdy, hddy, ky, kdy, kddy = _eval_both(s.phase_rad)
+        # _eval_both(s.phase_rad), inline (the same arithmetic)
+        x = (s.phase_rad % _TWO_PI) * _TABLE_SCALE
+        i = int(x)
+        if i >= _TABLE_N:
+            i = _TABLE_N - 1
+        f = x - i
+        r0 = _TABLE[i]
+        r1 = _TABLE[i + 1]
+        g = 1.0 - f
+        hy, hdy, hddy = g * r0[0] + f * r1[0], g * r0[1] + f * r1[1], g * r0[2] + f * r1[2]
+        ky, kdy, kddy = g * r0[3] + f * r1[3], g * r0[4] + f * r1[4], g * r0[5] + f * r1[5]
         w = s.walk_scale
         rate = self.last_phase_rate if w > 0.0 else 0.0
         hs = w * p.hip_scale
@@ -293,6 +306,8 @@ class Walker:
         self._cache = (hip, knee, ky, kdy)
         return self._cache
 
+    _kinematics = kinematics
+
     def hip(self) -> tuple[float, float, float]:
         """Prescribed hip ``(angle, velocity, acceleration)`` (rad, rad/s, rad/s^2)."""
         return self._kinematics()[0]
@@ -302,10 +317,14 @@ class Walker:
         return self._kinematics()[1]
 
     def foot_contact(self) -> FootContact:
+        return FootContact(*self.foot_truth())
+
+    def foot_truth(self) -> tuple[bool, bool, bool, float]:
+        """:meth:`foot_contact` as a plain tuple ``(heel, toe, stance, load_n)``."""
         p, s = self.params, self.state
         if s.walk_scale < 1.0 and s.standing:
-            return FootContact(True, True, True, 0.5 * self.body_weight_n)
-        f = self.phase_fraction()
+            return True, True, True, 0.5 * self.body_weight_n
+        f = (s.phase_rad % _TWO_PI) / _TWO_PI  # self.phase_fraction()
         heel = f < p.heel_off
         toe = p.toe_on <= f < p.toe_off
         stance = f < p.toe_off
@@ -314,36 +333,49 @@ class Walker:
             x = f / p.toe_off  # 0..1 over stance: double hump, peaks ~1.1 BW
             load = self.body_weight_n * (1.1 * math.sin(math.pi * x) ** 0.6
                                          - 0.25 * math.sin(2.0 * math.pi * x) ** 2)
-            load = max(0.0, load)
-        return FootContact(heel, toe, stance, load)
+            load = load if load > 0.0 else 0.0  # max(0.0, load)
+        return heel, toe, stance, load
 
     # -- dynamics -----------------------------------------------------------------------------
-    def muscle_torque(self, q_h: float, v_h: float, feedforward_nm: float) -> float:
+    def muscle_torque(self, q_h: float, v_h: float, feedforward_nm: float,
+                      knee: tuple[float, float, float] | None = None) -> float:
+        """Knee muscle torque (N m) on the human knee at ``q_h``, ``v_h``; ``knee`` is
+        :meth:`knee_reference` (computed when None)."""
         p = self.params
-        q_ref, v_ref, _ = self._kinematics()[1]
+        q_ref, v_ref, _ = self._kinematics()[1] if knee is None else knee
         tau = (p.muscle_stiffness_nm_rad * (q_ref - q_h) + p.muscle_damping_nms_rad * (v_ref - v_h)
                + (feedforward_nm if p.feedforward else 0.0))
         lim = p.muscle_limit_nm
-        tau = min(lim, max(-lim, tau))
+        tau = tau if tau > -lim else -lim  # max(-lim, tau)
+        tau = tau if tau < lim else lim  # min(lim, ...)
         return tau + self.state.disturbance_nm
 
-    def advance(self, h_s: float, t_end_s: float, interaction_nm: float) -> None:
-        """Advance phase, frequency, amplitude and the stand blend by ``h_s`` (explicit Euler)."""
+    def advance(self, h_s: float, t_end_s: float, interaction_nm: float,
+                kinematics: tuple[tuple[float, float, float], tuple[float, float, float],
+                                  float, float] | None = None) -> None:
+        """Advance phase, frequency, amplitude and the stand blend by ``h_s`` (explicit Euler).
+        ``kinematics`` is :meth:`kinematics` at the current state (computed when None)."""
         p, s = self.params, self.state
         tau = interaction_nm if (p.adapt and math.isfinite(interaction_nm)) else 0.0
         tau *= s.walk_scale  # no gait to adapt while standing
-        _, _, y, dy = self._kinematics()
+        _, _, y, dy = self._kinematics() if kinematics is None else kinematics
         grad = s.amplitude_rad * dy
         rate = s.omega_rad_s + p.k_phase * tau * grad
-        rate = max(0.3 * s.omega_pref_rad_s, rate)  # the walker never walks backwards
-        s.omega_rad_s += h_s * (p.k_freq * tau * grad + (s.omega_pref_rad_s - s.omega_rad_s)
-                                / p.t_freq_s)
-        s.omega_rad_s = min(2.0 * s.omega_pref_rad_s, max(0.5 * s.omega_pref_rad_s,
-                                                          s.omega_rad_s))
-        s.amplitude_rad += h_s * (p.k_amp * tau * y
-                                  + (p.knee_amplitude_rad - s.amplitude_rad) / p.t_amp_s)
-        s.amplitude_rad = min(1.5 * p.knee_amplitude_rad, max(0.5 * p.knee_amplitude_rad,
-                                                              s.amplitude_rad))
+        floor_rate = 0.3 * s.omega_pref_rad_s
+        rate = rate if rate > floor_rate else floor_rate  # the walker never walks backwards
+        pref = s.omega_pref_rad_s
+        omega = s.omega_rad_s + h_s * (p.k_freq * tau * grad + (pref - s.omega_rad_s)
+                                       / p.t_freq_s)
+        lo = 0.5 * pref
+        omega = omega if omega > lo else lo  # min(2 pref, max(0.5 pref, omega))
+        hi = 2.0 * pref
+        s.omega_rad_s = omega if omega < hi else hi
+        a_pref = p.knee_amplitude_rad
+        amp = s.amplitude_rad + h_s * (p.k_amp * tau * y + (a_pref - s.amplitude_rad) / p.t_amp_s)
+        lo = 0.5 * a_pref
+        amp = amp if amp > lo else lo  # min(1.5 A_pref, max(0.5 A_pref, amp))
+        hi = 1.5 * a_pref
+        s.amplitude_rad = amp if amp < hi else hi
         if s.walk_scale > 0.0 or not s.standing:
             old = s.phase_rad
             s.phase_rad += h_s * rate
