@@ -68,6 +68,35 @@ def main() -> int:
                                                              counter=1), n),
         "parse_sensor_frame": _time(lambda: parse_sensor_frame(sens, 0x110, sf.data), n),
     }
+    # the drivers' receive paths (decode + state + counters, no bus) and the pure-torque
+    # command encoding of the runtime (p = v = kp = kd = 0)
+    from exo_codmp.hw import SensorDriver
+    from exo_codmp.hw.codec import _CommandPlan
+
+    plan = _CommandPlan(prof)
+    results["torque_only_encode"] = _time(lambda: plan.torque_only_data(2.0), n)
+    host = can.Bus(interface="virtual", channel="bench_on_frame")
+    node = CanNode(host)
+    act = ActuatorDriver(node, prof)
+    sdrv = SensorDriver(node, sens)
+    rep_msg = rep.to_message()
+    clock = [0.0]
+
+    def act_frame() -> None:
+        clock[0] += 1e-3
+        act.on_frame(rep_msg, clock[0])
+
+    frames = [make_sensor_frame(sens, torque_nm=3.2, status=0, counter=c % 256).to_message()
+              for c in range(256)]
+
+    def sensor_frame() -> None:
+        clock[0] += 1e-3
+        sdrv.on_frame(frames[round(clock[0] * 1e3) % 256], clock[0])
+
+    results["actuator_on_frame"] = _time(act_frame, n)
+    results["sensor_on_frame"] = _time(sensor_frame, n)
+    node.close()
+    host.shutdown()
     # lockstep round trip on virtual, one thread
     host = can.Bus(interface="virtual", channel="bench_lockstep")
     dev = can.Bus(interface="virtual", channel="bench_lockstep")

@@ -7,7 +7,10 @@ Public API
 ``TrackingController(model: LegModel, config: ControllerConfig, *, solver=None)``
     ``solver`` overrides ``config.solver`` (``"osqp"`` or ``"closed_form"``, 1-DoF only).
     ``step(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref, tau_interaction, *, tau_prev=None,
-    tau_limit_nm=None) -> np.ndarray``: q, qd, qdd_measured are (nv,) (rad, rad/s, rad/s²;
+    tau_limit_nm=None) -> np.ndarray`` (``step_values(q, qd, qdd_measured, refs,
+    tau_interaction, ...) -> list[float]``: the same on lists of floats, ``refs`` = q_ref +
+    qd_ref + qdd_ref); ``constant_inertia``: M_aa when it cannot depend on q (one actuated
+    leaf joint), else None. q, qd, qdd_measured are (nv,) (rad, rad/s, rad/s²;
     only the measured joints' entries of qdd_measured are used); q_ref, qd_ref, qdd_ref,
     tau_interaction, tau_prev, tau_limit_nm are (n_act,) (or None: the last command / the
     configured tau_max). Returns the torque (n_act,) N·m, always finite and inside
@@ -34,7 +37,13 @@ clipped to ±a_max).
 ``operator_stop``.
 ``SafeController(model, controller: ControllerConfig, safety: SafetyConfig, *, solver=None)``
     One full controller step (model update + QP + safety): ``step(now_s, inputs) ->
-    tuple[float, ...]`` (the final command from the safety monitor); ``inputs() ->
+    tuple[float, ...]`` (the final command from the safety monitor); ``step_values(now_s,
+    inputs, q, qd, qdd_measured, refs, interaction_nm)``: the same with the array fields
+    given as lists of plain floats (``refs`` = q_ref + qd_ref + qdd_ref; the runtime's hot
+    path). With one actuated joint and the closed form, ``fast`` (default True) serves the
+    common tick (ACTIVE, every input fresh, finite and within limits) in straight-line floats
+    and leaves every other tick to the general path: bit-identical results
+    (``tests/control/test_control_fastpath.py``); ``inputs() ->
     ControlInputs`` (a record sized for the model); ``controller`` (TrackingController, its
     ``stats`` are the solver report), ``monitor`` (SafetyMonitor), ``enable(now_s) -> bool``,
     ``stop(now_s)``, ``reset(now_s) -> bool``. Raises ``InputError`` if the controller's
@@ -48,8 +57,9 @@ from exo_codmp.control.qp import (
     TrackingController,
     acceleration_bounds,
     closed_form_1dof,
+    constant_joint_inertia,
 )
 from exo_codmp.control.safe import ControlInputs, SafeController
 
 __all__ = ["ControlInputs", "ControllerStats", "SafeController", "TrackingController",
-           "acceleration_bounds", "closed_form_1dof"]
+           "acceleration_bounds", "closed_form_1dof", "constant_joint_inertia"]

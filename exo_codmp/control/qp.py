@@ -31,6 +31,7 @@ ticks where the torque or rate bound was active. Measured in ``docs/controller.m
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -38,13 +39,15 @@ from typing import Any
 
 import numpy as np
 import osqp
+import pinocchio as pin
 import scipy.sparse as sp
 
 from exo_codmp.config import ControllerConfig
 from exo_codmp.errors import InputError
 from exo_codmp.model.leg import LegModel
 
-__all__ = ["ControllerStats", "TrackingController", "acceleration_bounds", "closed_form_1dof"]
+__all__ = ["ControllerStats", "TrackingController", "acceleration_bounds", "closed_form_1dof",
+           "constant_joint_inertia"]
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
@@ -137,6 +140,27 @@ def acceleration_bounds(q: float, qd: float, q_min: float, q_max: float, qd_max:
     return lo, hi
 
 
+def constant_joint_inertia(model: LegModel, data: Any, index: int) -> float | None:
+    """``M[index, index]`` if it cannot depend on the configuration, else None.
+
+    The inertia of a joint about its own axis depends only on the joints below it in the
+    kinematic tree; a leaf joint (the knee of a knee-only exoskeleton model) has none, so
+    its ``M_ii`` is a constant. Checked structurally (no joint below) and numerically: the
+    same bits from ``crba`` at q = 0 and at 16 seeded random configurations.
+    """
+    pm = model.model
+    jid = next((j for j in range(1, pm.njoints) if int(pm.idx_vs[j]) == index), None)
+    if jid is None or len(pm.subtrees[jid]) != 1:
+        return None
+    value = float(model.mass_matrix(data, np.zeros(model.nv))[index, index])
+    rng = np.random.default_rng(0)
+    for _ in range(16):
+        q = rng.uniform(-math.pi, math.pi, model.nv)
+        if float(model.mass_matrix(data, q)[index, index]) != value:
+            return None
+    return value if math.isfinite(value) and value > 0.0 else None
+
+
 @dataclass
 class ControllerStats:
     """Counters of the tracking controller (reported by the runtime)."""
@@ -209,6 +233,20 @@ class TrackingController:
         self._lv = [0.0] * (3 * n)
         self._uv = [0.0] * (3 * n)
         self._tau = np.zeros(n)
+        self._qn = np.zeros(model.nv)  # step_values' inputs for the model
+        self._qdn = np.zeros(model.nv)
+        self._closed = self.solver == "closed_form"
+        self._mass = model.mass_matrix
+        self._nle = model.nonlinear_effects
+        #: ``nle(q, qd)``: the same call without LegModel's Python frame (when not overridden)
+        self.nle_of = (functools.partial(pin.nonLinearEffects, model.model, self._data)
+                       if type(model).nonlinear_effects is LegModel.nonlinear_effects
+                       else functools.partial(model.nonlinear_effects, self._data))
+        self._dt = config.dt_s
+        self._weights = (config.w_tracking, config.w_torque, config.w_slack)
+        #: M_aa when it is a constant (1 actuated leaf joint), else None
+        self.constant_inertia = (constant_joint_inertia(model, self._data, self._ai_l[0])
+                                 if n == 1 else None)
         self.last_ok = True
         self.last_fallback = False
         self.last_status = "init"
@@ -356,6 +394,66 @@ class TrackingController:
         numpy.ndarray
             (n_act,) torque (N·m), finite, in ``[tau_lo, tau_hi]``. An internal buffer.
         """
+        n = self.n_act
+        tp = None if tau_prev is None else [float(tau_prev[i]) for i in range(n)]
+        tl = None if tau_limit_nm is None else [float(tau_limit_nm[i]) for i in range(n)]
+        vals: tuple[list[float], list[float], list[float] | None, list[float],
+                    list[float]] | None
+        try:
+            qms = None if qdd_measured is None else qdd_measured.tolist()
+            vals = (q.tolist(), qd.tolist(), qms,
+                    q_ref.tolist() + qd_ref.tolist() + qdd_ref.tolist(),
+                    tau_interaction.tolist())
+        except (AttributeError, TypeError, ValueError):
+            vals = None
+        tau = self._tau
+        tau[:] = self._step(q, qd, vals, tp, tl)
+        return tau
+
+    def step_values(self, q: list[float], qd: list[float], qdd_measured: list[float] | None,
+                    refs: list[float], tau_interaction: list[float], *,
+                    tau_prev: Sequence[float] | None = None,
+                    tau_limit_nm: Sequence[float] | None = None) -> list[float]:
+        """:meth:`step` on plain Python floats (the runtime's hot path): the same checks, the
+        same arithmetic, the same result, without the numpy conversions.
+
+        Parameters
+        ----------
+        q, qd, qdd_measured:
+            (nv,) lists of float, as in :meth:`step`.
+        refs:
+            (3 n_act,) ``q_ref + qd_ref + qdd_ref`` (rad, rad/s, rad/s²).
+        tau_interaction:
+            (n_act,) list of float (N·m).
+        tau_prev, tau_limit_nm:
+            (n_act,) sequences of float, as in :meth:`step`.
+
+        Returns
+        -------
+        list of float
+            (n_act,) torque (N·m), finite, in ``[tau_lo, tau_hi]``: an internal buffer,
+            overwritten by the next call.
+        """
+        qa, qda = self._qn, self._qdn
+        if len(q) == len(qa) and len(qd) == len(qda):
+            try:
+                for i, v in enumerate(q):
+                    qa[i] = v
+                for i, v in enumerate(qd):
+                    qda[i] = v
+            except (TypeError, ValueError, ArithmeticError):
+                pass  # not numbers: _step's check rejects them
+        return self._step(qa, qda, (q, qd, qdd_measured, refs, tau_interaction), tau_prev,
+                          tau_limit_nm)
+
+    def _step(self, q: np.ndarray, qd: np.ndarray,
+              vals: tuple[list[float], list[float], list[float] | None, list[float],
+                          list[float]] | None,
+              tau_prev: Sequence[float] | None, tau_limit_nm: Sequence[float] | None,
+              ) -> list[float]:
+        """The tick on plain floats; ``vals`` = (q, qd, qdd_measured, refs, tau_int) lists or
+        None (inputs that could not be read). ``q``/``qd``: the same values as arrays (the
+        model's input). Returns the internal list of the command."""
         st = self.stats
         st.ticks += 1
         n = self.n_act
@@ -368,12 +466,12 @@ class TrackingController:
         for i in range(n):
             lim = tmax[i]
             if tau_limit_nm is not None:
-                tl = float(tau_limit_nm[i])
+                tl = tau_limit_nm[i]
                 if not tl > 0.0:  # NaN or <= 0
                     tl = 0.0
                 if tl < lim:
                     lim = tl
-            p = last[i] if tau_prev is None else float(tau_prev[i])
+            p = last[i] if tau_prev is None else tau_prev[i]
             if not isf(p):
                 p = 0.0
             p = -lim if p < -lim else (lim if p > lim else p)
@@ -383,20 +481,21 @@ class TrackingController:
             hi[i] = lim if b > lim else b
 
         ok = False
-        try:
-            qs = q.tolist()
-            qds = qd.tolist()
-            qms = None if qdd_measured is None else qdd_measured.tolist()
-            refs = q_ref.tolist() + qd_ref.tolist() + qdd_ref.tolist()
-            tis = tau_interaction.tolist()
-            vals = qs + qds + refs + tis + ([] if qms is None else qms)
-            ok = (len(qs) == len(qds) == self.model.nv and len(refs) == 3 * n
-                  and len(tis) == n and all(map(isf, vals)))
-        except (AttributeError, TypeError, ValueError):
-            ok = False
-        if ok:
-            ok = self._prepare(q, qd, qs, qds, qms, refs, tis)
-        tau = self._tau
+        if vals is not None:
+            qs, qds, qms, refs, tis = vals
+            try:
+                nv = self.model.nv
+                if (len(qs) == nv and len(qds) == nv and len(refs) == 3 * n
+                        and len(tis) == n):
+                    allv = qs + qds + refs + tis + ([] if qms is None else qms)
+                    # one sum is finite only if every term is (an overflow to inf is
+                    # rechecked term by term)
+                    s = sum(allv)
+                    ok = (type(s) is float and s - s == 0.0) or all(map(isf, allv))
+            except (TypeError, ValueError, ArithmeticError):
+                ok = False
+            if ok:
+                ok = self._prepare(q, qd, qs, qds, qms, refs, tis)
         if not ok:
             st.non_finite += 1
             self._count("non_finite_input")
@@ -406,13 +505,13 @@ class TrackingController:
             for i in range(n):
                 v = 0.0 if lo[i] <= 0.0 <= hi[i] else (lo[i] if lo[i] > 0.0 else hi[i])
                 last[i] = v
-            tau[:] = last
-            return tau
+            return last
 
-        if self.solver == "closed_form":
+        if self._closed:
             self._solve_closed_form()
             st.solved += 1
-            self._count("closed_form")
+            sc = st.status_counts
+            sc["closed_form"] = sc.get("closed_form", 0) + 1
             self.last_ok = True
             self.last_fallback = False
             self.last_status = "closed_form"
@@ -439,8 +538,7 @@ class TrackingController:
             if not isf(v):
                 v = 0.0 if lo[i] <= 0.0 <= hi[i] else (lo[i] if lo[i] > 0.0 else hi[i])
             last[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
-        tau[:] = last
-        return tau
+        return last
 
     def _count(self, name: str) -> None:
         sc = self.stats.status_counts
@@ -456,18 +554,17 @@ class TrackingController:
     def _prepare(self, q: np.ndarray, qd: np.ndarray, qs: list[float], qds: list[float],
                  qms: list[float] | None, refs: list[float], tis: list[float]) -> bool:
         """Model update and QP data in plain floats; False if anything is non-finite."""
-        model = self.model
         data = self._data
         n = self.n_act
         ai, mi = self._ai_l, self._mi_l
-        isf = math.isfinite
-        mm = model.mass_matrix(data, q).tolist()
-        h = model.nonlinear_effects(data, q, qd).tolist()
+        mm = self._mass(data, q).tolist()
+        h = self._nle(data, q, qd).tolist()
         e, d, maa, ab = self._e_l, self._d_l, self._maa_l, self._ab_l
         kp, kd, amax = self._kp_l, self._kd_l, self._amax_l
         qmin, qmax, qdmax = self._qmin_l, self._qmax_l, self._qdmax_l
-        dt, hor = self.config.dt_s, self._horizon
+        dt, hor = self._dt, self._horizon
         ok = True
+        acc = 0.0  # sum of everything that must be finite (one check at the end)
         for r in range(n):
             row = mm[ai[r]]
             v = h[ai[r]] - tis[r]
@@ -481,23 +578,26 @@ class TrackingController:
             qda = qds[ai[r]]
             x = refs[2 * n + r] + kp[r] * (refs[r] - qa) + kd[r] * (refs[n + r] - qda)
             am = amax[r]
-            d[r] = -am if x < -am else (am if x > am else x)
+            dr = d[r] = -am if x < -am else (am if x > am else x)
             a_lo, a_hi = acceleration_bounds(qa, qda, qmin[r], qmax[r], qdmax[r], dt, hor, am)
             ab[2 * r] = a_lo
             ab[2 * r + 1] = a_hi
-            if not (isf(v) and isf(d[r]) and isf(a_lo) and isf(a_hi)
-                    and maa[r * n + r] > 0.0):
+            acc += v + dr + a_lo + a_hi
+            if not maa[r * n + r] > 0.0:
                 ok = False
-        if not all(map(isf, maa)):
-            ok = False
+        acc += sum(maa)
+        if not acc - acc == 0.0:  # some term is NaN/inf, or the sum overflowed: look closely
+            isf = math.isfinite
+            if not (all(map(isf, e)) and all(map(isf, d)) and all(map(isf, ab))
+                    and all(map(isf, maa))):
+                ok = False
         return ok
 
     def _solve_closed_form(self) -> None:
-        c = self.config
         ab = self._ab_l
+        wq, wt, ws = self._weights
         tau, _ = closed_form_1dof(self._maa_l[0], self._e_l[0], self._d_l[0], ab[0], ab[1],
-                                  self._lo_l[0], self._hi_l[0], c.w_tracking, c.w_torque,
-                                  c.w_slack)
+                                  self._lo_l[0], self._hi_l[0], wq, wt, ws)
         self._out[0] = tau
 
     def _solve_osqp(self) -> int:

@@ -16,7 +16,10 @@ import numpy as np
 from exo_codmp.config import ControllerConfig, SafetyConfig, check_controller_within_safety
 from exo_codmp.control.qp import TrackingController
 from exo_codmp.model.leg import LegModel
-from exo_codmp.safety.monitor import SafetyInputs, SafetyMonitor
+from exo_codmp.safety.monitor import SafetyInputs, SafetyMonitor, SafetyState
+
+_ACTIVE = SafetyState.ACTIVE
+_NONE: frozenset = frozenset()
 
 __all__ = ["ControlInputs", "SafeController"]
 
@@ -96,6 +99,36 @@ class SafeController:
         self._mi_l = [int(i) for i in model.measured_idx]
         self._other: list[float] = []
         self._sin.other = self._other
+        self._zeros = (0.0,) * n
+        #: use the 1-DoF closed-form fast path of :meth:`step_values` (False: always the
+        #: general path; the tests compare both)
+        self.fast = n == 1 and self.controller.solver == "closed_form"
+        self._init_fast()
+
+    def _init_fast(self) -> None:
+        """Constants of the fast path, taken from the (frozen) configurations."""
+        tc, mon = self.controller, self.monitor
+        sc = mon.config
+        self._f_a = self._ai_l[0]
+        self._f_zeros = [0.0] * self.model.nv
+        self._f_mi = tuple(self._mi_l)
+        # the controller's torque box limit in ACTIVE (its _step with tau_limit = tau_max)
+        lim = tc._tau_max_l[0]
+        tl = mon._tau_max[0]
+        if not tl > 0.0:
+            tl = 0.0
+        if tl < lim:
+            lim = tl
+        self._f_lim = lim
+        self._f_cstep = tc._step_l[0]
+        self._f_gains = (tc._kp_l[0], tc._kd_l[0], tc._amax_l[0])
+        self._f_climits = (tc._qmin_l[0], tc._qmax_l[0], tc._qdmax_l[0], tc._dt, tc._horizon)
+        self._f_m = tc.constant_inertia
+        self._f_tmax = mon._tau_max[0]
+        self._f_mstep = mon._step_max[0]
+        self._f_mlimits = (mon._q_min[0], mon._q_max[0], mon._qd_max[0], mon._int_max[0])
+        self._f_timeouts = (sc.actuator_timeout_s, sc.interaction_timeout_s, sc.imu_timeout_s,
+                            sc.foot_timeout_s, sc.temperature_max_c)
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
@@ -122,29 +155,57 @@ class SafeController:
         The command is finite and within the safety's torque and rate limits for any input;
         a non-finite or stale input, an out-of-range value or a flag latches a named fault.
         """
+        return self.step_values(now_s, inp, inp.q.tolist(), inp.qd.tolist(),
+                                inp.qdd_measured.tolist(),
+                                inp.q_ref.tolist() + inp.qd_ref.tolist() + inp.qdd_ref.tolist(),
+                                inp.interaction_nm.tolist())
+
+    def step_values(self, now_s: float, inp: ControlInputs, q: list[float], qd: list[float],
+                    qdd_measured: list[float] | None, refs: list[float],
+                    interaction_nm: list[float]) -> tuple[float, ...]:
+        """:meth:`step` with the array fields of ``inp`` given as lists of plain floats (the
+        runtime's hot path: no numpy conversion); the scalar fields (times, temperature,
+        flags) are read from ``inp``. Same checks, same arithmetic, same result.
+
+        Parameters
+        ----------
+        q, qd, qdd_measured:
+            (nv,) joint positions (rad), velocities (rad/s), measured accelerations (rad/s²;
+            None: zero).
+        refs:
+            (3 n_act,) ``q_ref + qd_ref + qdd_ref`` (rad, rad/s, rad/s²).
+        interaction_nm:
+            (n_act,) measured interaction torque (N·m).
+        """
+        if self.fast:
+            try:
+                out = self._step_fast(now_s, inp, q, qd, qdd_measured, refs, interaction_nm)
+            except (TypeError, ValueError, IndexError, ArithmeticError):
+                out = None  # not plain numbers: the general path judges them
+            if out is not None:
+                return out
         mon = self.monitor
-        limits = mon.limits_nm(now_s) if math.isfinite(now_s) else (0.0,) * self.model.n_act
-        tau = self.controller.step(inp.q, inp.qd, inp.qdd_measured, inp.q_ref, inp.qd_ref,
-                                   inp.qdd_ref, inp.interaction_nm, tau_prev=mon.command_nm,
-                                   tau_limit_nm=limits)
+        limits = mon.limits_nm(now_s) if now_s - now_s == 0.0 else self._zeros
+        tau = self.controller.step_values(q, qd, qdd_measured, refs, interaction_nm,
+                                          tau_prev=mon._cmd, tau_limit_nm=limits)
         s = self._sin
-        qs = inp.q.tolist()
-        qds = inp.qd.tolist()
         jq, jqd = s.joint_q_rad, s.joint_qd_rad_s
-        for k, i in enumerate(self._ai_l):
-            jq[k] = qs[i]
-            jqd[k] = qds[i]
-        s.interaction_nm[:] = inp.interaction_nm.tolist()
-        s.torque_request_nm[:] = tau.tolist()
-        # everything else that must be finite: references, the measured joints' state
         other = self._other
-        other[:] = inp.q_ref.tolist()
-        other += inp.qd_ref.tolist()
-        other += inp.qdd_ref.tolist()
-        other += inp.qdd_measured.tolist()
-        for i in self._mi_l:
-            other.append(qs[i])
-            other.append(qds[i])
+        try:
+            for k, i in enumerate(self._ai_l):
+                jq[k] = q[i]
+                jqd[k] = qd[i]
+            # everything else that must be finite: references, the measured joints' state
+            other[:] = refs
+            if qdd_measured is not None:
+                other += qdd_measured
+            for i in self._mi_l:
+                other.append(q[i])
+                other.append(qd[i])
+        except (IndexError, TypeError):
+            jq[:] = [math.nan] * len(jq)  # unreadable inputs: a NON_FINITE_INPUT fault
+        s.interaction_nm[:] = interaction_nm
+        s.torque_request_nm[:] = tau
         s.actuator_t_s = inp.actuator_t_s
         s.interaction_t_s = inp.interaction_t_s
         s.imu_t_s = inp.imu_t_s
@@ -156,3 +217,176 @@ class SafeController:
         s.operator_stop = inp.operator_stop
         s.solver_ok = not self.controller.last_fallback
         return mon.step(now_s, s)
+
+    def _step_fast(self, now_s: float, inp: ControlInputs, q: list[float], qd: list[float],
+                   qms: list[float] | None, refs: list[float],
+                   tis: list[float]) -> tuple[float, ...] | None:
+        """The common tick of the 1-DoF closed-form controller, in straight-line floats.
+
+        Taken only when the monitor is ACTIVE and no fault condition holds (every input
+        fresh, finite and within its limits, no flag); then it computes exactly what the
+        general path computes (the torque box, the model terms, the closed-form QP, the final
+        clip, the monitor's clip into the torque and rate limits) and updates the same
+        state. Anything else returns None BEFORE changing any state, and the general path
+        (``TrackingController._step`` + ``SafetyMonitor.step``) handles the tick and names
+        the fault. ``tests/control/test_control_fastpath.py`` checks both paths agree.
+        """
+        mon = self.monitor
+        if mon._state is not _ACTIVE:
+            return None
+        tc = self.controller
+        nv = tc._qn.shape[0]
+        if qms is None:
+            qms = self._f_zeros
+        if not (len(q) == nv and len(qd) == nv and len(qms) == nv and len(refs) == 3
+                and len(tis) == 1):
+            return None
+        if (inp.actuator_error or inp.bus_error or inp.deadline_missed or inp.operator_stop
+                or not now_s >= mon._last_now):
+            return None
+        to_act, to_int, to_imu, to_foot, temp_max = self._f_timeouts
+        t_act = inp.actuator_t_s
+        temp = inp.temperature_c
+        if not (abs(now_s - t_act) <= to_act and temp <= temp_max):
+            return None
+        a = self._f_a
+        qa = q[a]
+        qda = qd[a]
+        ti = tis[0]
+        m_qmin, m_qmax, m_qdmax, m_imax = self._f_mlimits
+        if not (m_qmin <= qa <= m_qmax and abs(qda) <= m_qdmax and abs(ti) <= m_imax):
+            return None
+        # finite only if every term is (an overflow sends the tick to the general path)
+        total = now_s + t_act + temp + sum(q) + sum(qd) + sum(qms) + sum(refs) + ti
+        if to_int is not None:
+            t = inp.interaction_t_s
+            if not abs(now_s - t) <= to_int:
+                return None
+            total += t
+        if to_imu is not None:
+            t_opt = inp.imu_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to_imu:
+                return None
+            total += t_opt
+        if to_foot is not None:
+            t_opt = inp.foot_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to_foot:
+                return None
+            total += t_opt
+        if not total - total == 0.0:
+            return None
+        # ---- TrackingController._step: the torque box (tau_limit = the ACTIVE tau_max)
+        lim = self._f_lim
+        cmd = mon._cmd
+        p = cmd[0]
+        if not p - p == 0.0:
+            p = 0.0
+        p = -lim if p < -lim else (lim if p > lim else p)
+        step = self._f_cstep
+        lo = p - step
+        hi = p + step
+        if lo < -lim:
+            lo = -lim
+        if hi > lim:
+            hi = lim
+        # ---- _prepare: the model terms and the QP data
+        qn, qdn = tc._qn, tc._qdn
+        for i in range(nv):
+            qn[i] = q[i]
+            qdn[i] = qd[i]
+        v = tc.nle_of(qn, qdn).item(a) - ti
+        m = self._f_m
+        if m is not None:
+            for j in self._f_mi:
+                if qms[j]:  # a measured acceleration: M_am qdd_m needs the row of M
+                    m = None
+        if m is None:
+            row = tc._mass(tc._data, qn).tolist()[a]
+            m = row[a]
+            for j in self._f_mi:
+                v += row[j] * qms[j]
+        kp, kd, am = self._f_gains
+        x = refs[2] + kp * (refs[0] - qa) + kd * (refs[1] - qda)
+        d = -am if x < -am else (am if x > am else x)
+        # acceleration_bounds(qa, qda, q_min, q_max, qd_max, dt, horizon, a_max), inline
+        qmin, qmax, qdmax, dt, hor = self._f_climits
+        a_lo = (-qdmax - qda) / dt
+        a_hi = (qdmax - qda) / dt
+        t2 = 0.5 * hor * hor
+        pred = qa + qda * hor
+        x = (qmin - pred) / t2
+        if x > a_lo:
+            a_lo = x
+        x = (qmax - pred) / t2
+        if x < a_hi:
+            a_hi = x
+        if a_lo > a_hi:
+            a_lo = a_hi = 0.5 * (a_lo + a_hi)
+        if a_lo < -am:
+            a_lo = -am
+        elif a_lo > am:
+            a_lo = am
+        if a_hi < -am:
+            a_hi = -am
+        elif a_hi > am:
+            a_hi = am
+        x = v + d + a_lo + a_hi + m
+        if not (m > 0.0 and x - x == 0.0):
+            return None
+        # closed_form_1dof(m, v, d, a_lo, a_hi, lo, hi, w_q, w_tau, w_s), inline
+        wq, wt, ws = tc._weights
+        num = wq * d - wt * m * v
+        den = wq + wt * m * m
+        x = num / den
+        if x < a_lo:
+            x = (num + ws * a_lo) / (den + ws)
+        elif x > a_hi:
+            x = (num + ws * a_hi) / (den + ws)
+        x_lo = (lo - v) / m
+        x_hi = (hi - v) / m
+        if x < x_lo:
+            x = x_lo
+        elif x > x_hi:
+            x = x_hi
+        tau = m * x + v
+        if tau < lo:
+            tau = lo
+        elif tau > hi:
+            tau = hi
+        raw = tau
+        # the final clip of TrackingController._step
+        if not tau - tau == 0.0:
+            tau = 0.0 if lo <= 0.0 <= hi else (lo if lo > 0.0 else hi)
+        tau = lo if tau < lo else (hi if tau > hi else tau)
+        # ---- commit the controller's state (as _step does; its scratch lists are
+        # rewritten by the next general tick before they are read)
+        st = tc.stats
+        st.ticks += 1
+        st.solved += 1
+        counts = st.status_counts
+        counts["closed_form"] = counts.get("closed_form", 0) + 1
+        tc.last_ok = True
+        tc.last_fallback = False
+        tc.last_status = "closed_form"
+        tc._out[0] = raw
+        tc._last[0] = tau
+        # ---- SafetyMonitor.step with no condition, ACTIVE: clip into the limits
+        mon._active = _NONE
+        mon._deadline_streak = 0
+        mon._solver_streak = 0
+        if now_s > mon._last_now:
+            mon._last_now = now_s
+        lim = self._f_tmax
+        step = self._f_mstep
+        p = cmd[0]
+        lo = p - step
+        hi = p + step
+        if -lim > lo:
+            lo = -lim
+        if lim < hi:
+            hi = lim
+        if lo > hi:
+            lo = hi = (p - step) if p > lim else (p + step)
+        out = lo if tau < lo else (hi if tau > hi else tau)
+        cmd[0] = out
+        return (out,)

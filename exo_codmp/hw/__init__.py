@@ -89,6 +89,10 @@ Buses and drivers (``exo_codmp.hw.bus``, ``exo_codmp.hw.drivers``)
       .enter_motor_mode(now_s) / .exit_motor_mode(now_s) / .set_zero(now_s)  -> bool
       .command(now_s, *, p_rad, v_rad_s, kp, kd, tau_ff_nm) -> bool  # False: held (blackout)
           # raises DriverStateError before enter_motor_mode, CommandRangeError, BusError
+      .command_torque(now_s, tau_ff_nm) -> bool   # command() with p = v = kp = kd = 0: the
+          # same frame and counters, the fixed fields encoded once (the runtime's hot path)
+      .latest -> tuple | None          # the last reply as a plain tuple (state is built from
+                                       # it on first read)
       .state -> ActuatorState | None   # motor_id, p_rad, v_rad_s, tau_nm, temperature_c,
                                        # bus_voltage_v, error_code, error_name, rx_time_s,
                                        # latency_s
@@ -98,6 +102,8 @@ Buses and drivers (``exo_codmp.hw.bus``, ``exo_codmp.hw.drivers``)
       .drain_events() -> list[HwEvent]
     SensorDriver(node, profile, *, max_events=256)
       .state -> SensorState | None (values, flags, counter, rx_time_s)
+      .latest -> (values tuple, flags, counter, rx_time_s) | None ; .value_names
+      .value_index(name) -> int        # position of a signal in latest[0]
       .is_stale(now_s, timeout_s) -> bool ; .counters: SensorCounters ; .drain_events()
 
 Events (``HwEvent(kind: EventKind, t_s, source, detail, code=None)``) are queued and read in

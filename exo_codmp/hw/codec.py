@@ -323,6 +323,31 @@ class _CommandPlan:
         #: bit position of each field, in the wire order
         self.shifts = tuple(shifts[name] for name in _WIRE_ORDER)
         self.kd_shift = shifts["kd"]
+        # torque-only commands (p = v = kp = kd = 0: the runtime's pure torque mode): the
+        # four fixed fields encoded once (None if 0 is outside one of their ranges)
+        zero = 0
+        for (_n, _k, lo, hi, enc), shift in zip(self.fields[:4], self.shifts[:4],
+                                               strict=True):
+            if not lo <= 0.0 <= hi:
+                zero = -1
+                break
+            zero |= enc(0.0) << shift
+        self.zero_bits: int | None = zero if zero >= 0 else None
+        _n, _k, self.t_lo, self.t_hi, self.t_enc = self.fields[4]
+        self.t_shift = self.shifts[4]
+
+    def torque_only_data(self, tau_ff_nm: float) -> bytes | None:
+        """The bytes :func:`make_command` gives for ``p = v = kp = kd = 0`` and this torque
+        (N·m), or None when only the general path can tell (a torque that is not a float,
+        not finite or out of range; a frame that would alias a special payload)."""
+        zero = self.zero_bits
+        if zero is None or type(tau_ff_nm) is not float:
+            return None
+        x = self.direction * tau_ff_nm
+        if not self.t_lo <= x <= self.t_hi:  # also false for NaN
+            return None
+        data = (zero | self.t_enc(x) << self.t_shift).to_bytes(8, "big")
+        return None if data in _SPECIAL_SET else data
 
 
 _P = TypeVar("_P")
@@ -448,50 +473,72 @@ class _ReplyPlan:
                         and profile.bus_voltage_range_v is not None)
         self.error = profile.byte7 == "error_code"
         self.error_codes = profile.error_codes
+        #: ``decode(data, arbitration_id)`` -> the fields of :class:`MotorReply` but ``dlc``
+        self.decode = _reply_decoder(self)
+
+
+def _reply_decoder(plan: _ReplyPlan) -> Callable[[bytes | bytearray, int], tuple[
+        int, float, float, float, float | None, float | None, int | None, str | None]]:
+    """The reply decoder of a plan: its constants bound once (closure variables instead of
+    attribute look-ups); the checks and the arithmetic of the generic decoder
+    (``tests/hw/hw_codec_reference.py``), in the same order: the same values and errors
+    (tested)."""
+    accept, accept_list, pname = plan.accept, plan.accept_list, plan.name
+    fixed, id_base = plan.fixed, plan.id_base
+    (s0, m0), (s1, m1), (s2, m2), (s3, m3) = plan.shifts
+    d = plan.d
+    p_span, p_top, p_lo = plan.p
+    v_span, v_top, v_lo = plan.v
+    t_span, t_top, t_lo = plan.t
+    current, kt, gear = plan.current, plan.kt, plan.gear
+    temperature, offset40, voltage = plan.temperature, plan.offset40, plan.voltage
+    v_range = plan.profile.bus_voltage_range_v
+    error, codes = plan.error, plan.error_codes
+    from_bytes = int.from_bytes
+
+    def decode(data: bytes | bytearray, arbitration_id: int) -> tuple[
+            int, float, float, float, float | None, float | None, int | None, str | None]:
+        n = len(data)
+        if n not in accept:
+            raise FrameError(f"reply of {n} bytes; profile {pname!r} accepts "
+                             f"{accept_list}", reason="dlc")
+        if fixed:
+            if arbitration_id != id_base:
+                raise FrameError(f"reply id 0x{arbitration_id:X} != 0x{id_base:X}",
+                                 reason="id")
+        elif arbitration_id != id_base + data[0]:
+            raise FrameError(f"reply id 0x{arbitration_id:X} does not match motor id "
+                             f"{data[0]}", reason="id")
+        acc = from_bytes(data[:6], "big")
+        p = d * (((acc >> s1) & m1) * p_span / p_top + p_lo)
+        v = d * (((acc >> s2) & m2) * v_span / v_top + v_lo)
+        tu = (acc >> s3) & m3
+        if current:
+            i = tu * t_span / t_top + t_lo
+            tau = d * i * kt * gear
+        else:
+            tau = d * (tu * t_span / t_top + t_lo)
+        temp = volt = None
+        code = name = None
+        if n >= 7:
+            if temperature:
+                temp = float(data[6]) - 40.0 if offset40 else float(data[6])
+            elif voltage and v_range is not None:
+                volt = uint_to_float(data[6], *v_range, 8)
+            if n >= 8 and error:
+                code = data[7]
+                name = codes.get(code)
+                if name is None:
+                    name = f"unknown_{code}"
+        return (acc >> s0) & m0, p, v, tau, temp, volt, code, name
+
+    return decode
 
 
 def _decode_reply(plan: _ReplyPlan, data: bytes, arbitration_id: int) -> tuple[
         int, float, float, float, float | None, float | None, int | None, str | None, int]:
     """The fields of :class:`MotorReply`, in order (see :func:`parse_reply`)."""
-    n = len(data)
-    if n not in plan.accept:
-        raise FrameError(f"reply of {n} bytes; profile {plan.name!r} accepts "
-                         f"{plan.accept_list}", reason="dlc")
-    if plan.fixed:
-        if arbitration_id != plan.id_base:
-            raise FrameError(f"reply id 0x{arbitration_id:X} != 0x{plan.id_base:X}",
-                             reason="id")
-    elif arbitration_id != plan.id_base + data[0]:
-        raise FrameError(f"reply id 0x{arbitration_id:X} does not match motor id {data[0]}",
-                         reason="id")
-    acc = int.from_bytes(data[:6], "big")
-    (s0, m0), (s1, m1), (s2, m2), (s3, m3) = plan.shifts
-    mid = (acc >> s0) & m0
-    d = plan.d
-    span, top, lo = plan.p
-    p = d * (((acc >> s1) & m1) * span / top + lo)
-    span, top, lo = plan.v
-    v = d * (((acc >> s2) & m2) * span / top + lo)
-    span, top, lo = plan.t
-    tu = (acc >> s3) & m3
-    if plan.current:
-        i = tu * span / top + lo
-        tau = d * i * plan.kt * plan.gear
-    else:
-        tau = d * (tu * span / top + lo)
-    temp = volt = None
-    code = name = None
-    if n >= 7:
-        if plan.temperature:
-            temp = float(data[6]) - 40.0 if plan.offset40 else float(data[6])
-        elif plan.voltage:
-            rng = plan.profile.bus_voltage_range_v
-            if rng is not None:
-                volt = uint_to_float(data[6], *rng, 8)
-    if n >= 8 and plan.error:
-        code = data[7]
-        name = plan.error_codes.get(code, f"unknown_{code}")
-    return mid, p, v, tau, temp, volt, code, name, n
+    return (*plan.decode(data, arbitration_id), len(data))
 
 
 def parse_reply(profile: ActuatorProfile, data: bytes, arbitration_id: int) -> MotorReply:
@@ -662,6 +709,125 @@ class _SensorPlan:
             pos = b
         if ok and sorted(sigs, key=lambda x: x[1]) == sigs:
             self.struct = struct.Struct(fmt + "x" * (profile.dlc - pos))
+        #: names of :attr:`SensorReading.values`, in order (every signal but the counter)
+        self.value_names = tuple(sg[0] for sg in sigs if sg[4] != 2)
+        #: ``decode(data, arbitration_id)`` -> (values in ``value_names`` order, flags,
+        #: counter)
+        self.decode = _sensor_decoder(self)
+
+
+def _sensor_decoder(plan: _SensorPlan) -> Callable[[bytes | bytearray, int], tuple[
+        tuple[float, ...], frozenset[str], int | None]]:
+    """The loop of :func:`parse_sensor_frame` with the plan's constants bound once: the
+    same checks in the same order (the first value out of range is named), the same
+    arithmetic, no dict built."""
+    pname, aid, dlc = plan.name, plan.arbitration_id, plan.dlc
+    st = plan.struct
+    unpack = st.unpack if st is not None else None
+    order = plan.order
+    cuts = tuple((sg[1], sg[2], sg[3]) for sg in plan.signals)
+    from_bytes = int.from_bytes
+    # (raw index, scale, offset, lo, hi, name, vmin, vmax, flag items or None for a value)
+    specs = tuple((i, sg[5], sg[6], sg[7], sg[8], sg[0], sg[9], sg[10],
+                   sg[11] if sg[4] == 1 else None)
+                  for i, sg in enumerate(plan.signals) if sg[4] != 2)
+    counter_i = next((i for i, sg in enumerate(plan.signals) if sg[4] == 2), None)
+    kinds = [sg[4] for sg in plan.signals]
+    n_val = len(kinds) - 2
+    if unpack is not None and n_val in (1, 2) and kinds == [0] * n_val + [1, 2]:
+        return _sensor_decoder_vsc(plan, specs, unpack)
+
+    def decode(data: bytes | bytearray, arbitration_id: int) -> tuple[
+            tuple[float, ...], frozenset[str], int | None]:
+        if arbitration_id != aid:
+            raise FrameError(f"id 0x{arbitration_id:X} is not {pname!r} (0x{aid:X})",
+                             reason="id")
+        if len(data) != dlc:
+            raise FrameError(f"{len(data)} bytes, {dlc} expected", reason="dlc")
+        if unpack is not None:
+            raws: tuple[int, ...] | list[int] = unpack(data)
+        else:
+            raws = [from_bytes(data[a:b], order, signed=sg) for a, b, sg in cuts]
+        vals = []
+        flags: set[str] | None = None
+        for i, scale, offset, lo, hi, name, vmin, vmax, flag_items in specs:
+            raw = raws[i]
+            x = raw * scale + offset
+            if flag_items is not None:
+                if raw:
+                    for bit, flag in flag_items:
+                        if raw >> bit & 1:
+                            if flags is None:
+                                flags = set()
+                            flags.add(flag)
+            elif not lo <= x <= hi:
+                raise FrameError(f"{name} = {x:g} outside [{vmin:g}, {vmax:g}]",
+                                 reason="range")
+            vals.append(x)
+        return (tuple(vals), frozenset(flags) if flags else _NO_FLAGS,
+                None if counter_i is None else raws[counter_i])
+
+    return decode
+
+
+def _sensor_decoder_vsc(plan: _SensorPlan, specs: tuple[tuple[object, ...], ...],
+                        unpack: Callable[[bytes | bytearray], tuple[int, ...]]) -> Callable[
+        [bytes | bytearray, int], tuple[tuple[float, ...], frozenset[str], int | None]]:
+    """The common layout, one or two value signals then a status and a counter (every
+    exoskeleton sensor profile), in straight-line code: the generic loop's checks and
+    arithmetic in the same order; the flags of each status code computed once."""
+    pname, aid, dlc = plan.name, plan.arbitration_id, plan.dlc
+    values = [cast("tuple[int, float, float, float, float, str, float, float, object]", sp)
+              for sp in specs]
+    _, s_scale, s_offset, *_r, s_items = values[-1]
+    flag_items = cast("tuple[tuple[int, str], ...]", s_items)
+    flag_cache: dict[int, frozenset[str]] = {}
+
+    def flags_of(raw: int) -> frozenset[str]:
+        got = flag_cache.get(raw)
+        if got is None:
+            got = frozenset(flag for bit, flag in flag_items if raw >> bit & 1) or _NO_FLAGS
+            if len(flag_cache) < 4096:
+                flag_cache[raw] = got
+        return got
+
+    def check(aid_: int, data: bytes | bytearray) -> None:
+        if aid_ != aid:
+            raise FrameError(f"id 0x{aid_:X} is not {pname!r} (0x{aid:X})", reason="id")
+        raise FrameError(f"{len(data)} bytes, {dlc} expected", reason="dlc")
+
+    def out_of_range(name: str, x: float, vmin: float, vmax: float) -> FrameError:
+        return FrameError(f"{name} = {x:g} outside [{vmin:g}, {vmax:g}]", reason="range")
+
+    _, sc0, of0, lo0, hi0, n0, vmin0, vmax0, _f = values[0]
+    if len(values) == 2:
+        def decode1(data: bytes | bytearray, arbitration_id: int) -> tuple[
+                tuple[float, ...], frozenset[str], int | None]:
+            if arbitration_id != aid or len(data) != dlc:
+                check(arbitration_id, data)
+            r0, rs, rc = unpack(data)
+            x0 = r0 * sc0 + of0
+            if not lo0 <= x0 <= hi0:
+                raise out_of_range(n0, x0, vmin0, vmax0)
+            return (x0, rs * s_scale + s_offset), flags_of(rs) if rs else _NO_FLAGS, rc
+
+        return decode1
+    _, sc1, of1, lo1, hi1, n1, vmin1, vmax1, _f = values[1]
+
+    def decode2(data: bytes | bytearray, arbitration_id: int) -> tuple[
+            tuple[float, ...], frozenset[str], int | None]:
+        if arbitration_id != aid or len(data) != dlc:
+            check(arbitration_id, data)
+        r0, r1, rs, rc = unpack(data)
+        x0 = r0 * sc0 + of0
+        if not lo0 <= x0 <= hi0:
+            raise out_of_range(n0, x0, vmin0, vmax0)
+        x1 = r1 * sc1 + of1
+        if not lo1 <= x1 <= hi1:
+            raise out_of_range(n1, x1, vmin1, vmax1)
+        return (x0, x1, rs * s_scale + s_offset), flags_of(rs) if rs else _NO_FLAGS, rc
+
+    return decode2
 
 
 def parse_sensor_frame(profile: SensorProfile, arbitration_id: int,
@@ -672,37 +838,8 @@ def parse_sensor_frame(profile: SensorProfile, arbitration_id: int,
     Every value is range-checked on every call; the layout is computed once per profile
     object (``_SensorPlan``)."""
     plan = _plan(profile, _SensorPlan)
-    data = bytes(data)
-    if arbitration_id != plan.arbitration_id:
-        raise FrameError(f"id 0x{arbitration_id:X} is not {plan.name!r} "
-                         f"(0x{plan.arbitration_id:X})", reason="id")
-    if len(data) != plan.dlc:
-        raise FrameError(f"{len(data)} bytes, {plan.dlc} expected", reason="dlc")
-    st = plan.struct
-    if st is not None:
-        raws: tuple[int, ...] | list[int] = st.unpack(data)
-    else:
-        order = plan.order
-        raws = [int.from_bytes(data[sg[1]:sg[2]], order, signed=sg[3]) for sg in plan.signals]
-    values: dict[str, float] = {}
-    flags: set[str] | None = None
-    counter: int | None = None
-    for (name, _a, _b, _signed, kind, scale, offset, lo, hi, vmin, vmax, flag_items), raw in zip(
-            plan.signals, raws, strict=True):
-        if kind == 2:
-            counter = raw
-            continue
-        x = raw * scale + offset
-        if kind == 1:
-            for bit, flag in flag_items:
-                if raw >> bit & 1:
-                    if flags is None:
-                        flags = set()
-                    flags.add(flag)
-        elif not lo <= x <= hi:
-            raise FrameError(f"{name} = {x:g} outside [{vmin:g}, {vmax:g}]", reason="range")
-        values[name] = x
-    return SensorReading(values, frozenset(flags) if flags else _NO_FLAGS, counter)
+    values, flags, counter = plan.decode(bytes(data), arbitration_id)
+    return SensorReading(dict(zip(plan.value_names, values, strict=True)), flags, counter)
 
 
 _NO_FLAGS: frozenset[str] = frozenset()

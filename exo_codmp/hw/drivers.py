@@ -9,6 +9,7 @@ that the caller reads with ``drain_events()``; nothing is raised in a receive pa
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from collections.abc import Iterable, Mapping
@@ -21,13 +22,14 @@ from exo_codmp.hw.bus import CanNode
 from exo_codmp.hw.codec import (
     Frame,
     FrameError,
-    _decode_reply,
+    _CommandPlan,
+    _plan,
     _ReplyPlan,
+    _SensorPlan,
     make_command,
     make_enter_motor_mode,
     make_exit_motor_mode,
     make_set_zero,
-    parse_sensor_frame,
     reply_id,
 )
 from exo_codmp.hw.events import EventKind, HwEvent
@@ -44,6 +46,12 @@ __all__ = [
     "SensorDriver",
     "SensorState",
 ]
+
+
+#: can.Message's leading parameters, in order (python-can 4.x): positional calls are cheaper
+_POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:9] == [
+    "timestamp", "arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
+    "channel", "dlc", "data"]
 
 
 class DriverStateError(ExoCodmpError, RuntimeError):
@@ -140,7 +148,12 @@ class ActuatorDriver:
             raise InputError("must be > 0", key="reply_timeout_s")
         self.name = f"{profile.name}#{self.motor_id}"
         self.counters = ActuatorCounters()
-        self.state: ActuatorState | None = None
+        #: the latest reply as a tuple in :class:`ActuatorState`'s field order (None: no
+        #: reply yet); :attr:`state` is the same as an object, built when asked for
+        self.latest: tuple[int, float, float, float, float | None, float | None,
+                           int | None, str | None, float, float | None] | None = None
+        self._state: ActuatorState | None = None
+        self._state_src: tuple[object, ...] | None = None
         self.motor_mode = False
         self.error_code: int | None = None
         self.over_temperature = False
@@ -150,7 +163,25 @@ class ActuatorDriver:
         self._events = _EventQueue(max_events)
         self._reply_key = (reply_id(profile, self.motor_id), profile.reply_extended)
         self._reply_plan = _ReplyPlan(profile)
+        self._decode = self._reply_plan.decode
+        self._cmd_plan = _plan(profile, _CommandPlan)
+        self._cmd_id = profile.command_id_base + self.motor_id
+        self._cmd_ext = profile.command_extended
+        self._cmd_fast = type(self.motor_id) is int
+        self._over_temp_c = profile.over_temperature_c
         node.add(self)
+
+    @property
+    def state(self) -> ActuatorState | None:
+        """Latest reply (SI, exoskeleton convention) with its receive time; None before the
+        first."""
+        rec = self.latest
+        if rec is None:
+            return None
+        if self._state_src is not rec:
+            self._state = ActuatorState(*rec)
+            self._state_src = rec
+        return self._state
 
     # -- FrameHandler --------------------------------------------------------------
     def arbitration_ids(self) -> Iterable[tuple[int, bool]]:
@@ -162,13 +193,12 @@ class ActuatorDriver:
     def on_frame(self, msg: can.Message, now_s: float) -> None:
         try:
             # parse_reply's checks and arithmetic, without building the MotorReply
-            (rep_mid, p_rad, v_rad_s, tau_nm, temperature_c, bus_voltage_v, error_code,
-             error_name, _dlc) = _decode_reply(self._reply_plan, bytes(msg.data),
-                                               msg.arbitration_id)
+            rep = self._decode(msg.data, msg.arbitration_id)
         except FrameError as err:
             self.counters.malformed += 1
             self._events.put(HwEvent(EventKind.MALFORMED_FRAME, now_s, self.name, str(err)))
             return
+        rep_mid = rep[0]
         if rep_mid != self.motor_id:
             self.counters.wrong_motor_id += 1
             self._events.put(HwEvent(EventKind.WRONG_MOTOR_ID, now_s, self.name,
@@ -190,16 +220,17 @@ class ActuatorDriver:
         else:
             c.unsolicited_replies += 1
         c.replies += 1
-        self.state = ActuatorState(rep_mid, p_rad, v_rad_s, tau_nm, temperature_c,
-                                   bus_voltage_v, error_code, error_name, now_s, latency)
+        self.latest = (*rep, now_s, latency)
+        error_code = rep[6]
         if error_code is not None:
             if error_code != (self.error_code or 0):
                 kind = EventKind.MOTOR_ERROR if error_code else EventKind.MOTOR_ERROR_CLEARED
-                self._events.put(HwEvent(kind, now_s, self.name, str(error_name),
+                self._events.put(HwEvent(kind, now_s, self.name, str(rep[7]),
                                          code=error_code))
             self.error_code = error_code
+        temperature_c = rep[4]
         if temperature_c is not None:
-            hot = temperature_c >= self.profile.over_temperature_c
+            hot = temperature_c >= self._over_temp_c
             if hot != self.over_temperature:
                 kind = EventKind.OVER_TEMPERATURE if hot else EventKind.TEMPERATURE_OK
                 self._events.put(HwEvent(kind, now_s, self.name,
@@ -217,11 +248,13 @@ class ActuatorDriver:
             self._events.put(HwEvent(EventKind.REPLY_DROPPED, now_s, self.name,
                                      f"no reply to frame sent at {sent:.6f} s"))
 
-    def _send(self, frame: Frame, now_s: float) -> bool:
+    def _send(self, frame: Frame | can.Message, now_s: float) -> bool:
         # the send time is queued first: in threaded mode the reply may beat send()'s return
+        pending = self._pending
         with self.node._lock:
-            self._expire(now_s)
-            self._pending.append(now_s)
+            if pending and now_s - pending[0] > self.reply_timeout_s:
+                self._expire(now_s)
+            pending.append(now_s)
         ok = False
         try:
             ok = self.node.send(frame, now_s)
@@ -314,6 +347,31 @@ class ActuatorDriver:
             self.last_command_s = now_s
         return ok
 
+    def command_torque(self, now_s: float, tau_ff_nm: float) -> bool:
+        """Pure torque mode: ``command(now_s, p_rad=0, v_rad_s=0, kp=0, kd=0,
+        tau_ff_nm=tau_ff_nm)``, the same frame, checks and counters, with the four fixed
+        fields encoded once (``_CommandPlan.torque_only_data``; any torque the fast
+        encoding cannot vouch for goes through :meth:`command`)."""
+        if not self.motor_mode:
+            raise DriverStateError(f"{self.name}: enter_motor_mode() before command()")
+        data = self._cmd_plan.torque_only_data(tau_ff_nm) if self._cmd_fast else None
+        if data is None:
+            return self.command(now_s, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0,
+                                tau_ff_nm=tau_ff_nm)
+        if now_s < self._blackout_until:  # in_blackout(now_s)
+            self.counters.held_in_blackout += 1
+            return False
+        if _POSITIONAL:
+            msg = can.Message(now_s, self._cmd_id, self._cmd_ext, False, False, None, 8, data)
+        else:  # pragma: no cover - a python-can with another Message signature
+            msg = can.Message(timestamp=now_s, arbitration_id=self._cmd_id,
+                              is_extended_id=self._cmd_ext, data=data, dlc=8)
+        ok = self._send(msg, now_s)
+        if ok:
+            self.counters.tx_commands += 1
+            self.last_command_s = now_s
+        return ok
+
     def watchdog_expired(self, now_s: float) -> bool:
         """Whether the firmware's command watchdog (``timing.command_timeout_s``) has run out:
         in motor mode with no command sent for longer than that, the firmware has zeroed its
@@ -328,9 +386,10 @@ class ActuatorDriver:
         zeroing blackout; after it the age counts from the blackout's end)."""
         if self.in_blackout(now_s):
             return False
-        if self.state is None:
+        rec = self.latest
+        if rec is None:
             return True
-        ref = max(self.state.rx_time_s, self._blackout_until)
+        ref = max(rec[8], self._blackout_until)
         return now_s - ref > timeout_s
 
     def update(self, now_s: float) -> None:
@@ -370,11 +429,42 @@ class SensorDriver:
         self.profile = profile
         self.name = profile.name
         self.counters = SensorCounters()
-        self.state: SensorState | None = None
+        #: the latest valid frame as ``(values, flags, counter, rx_time_s)``, ``values`` a
+        #: tuple in :attr:`value_names` order (None: none yet); :attr:`state` is the same
+        #: as an object, built when asked for
+        self.latest: tuple[tuple[float, ...], frozenset[str], int | None, float] | None = None
+        self._state: SensorState | None = None
+        self._state_src: tuple[object, ...] | None = None
         self._events = _EventQueue(max_events)
         self._counter_mod = (1 << profile.signal(profile.counter_signal).bits
                              if profile.counter_signal is not None else 0)
+        plan = _plan(profile, _SensorPlan)
+        self._decode = plan.decode
+        #: names of the entries of ``latest[0]`` (every signal but the counter)
+        self.value_names: tuple[str, ...] = plan.value_names
         node.add(self)
+
+    @property
+    def state(self) -> SensorState | None:
+        """Latest valid frame (SI values by name, flags, counter, receive time); None
+        before the first."""
+        rec = self.latest
+        if rec is None:
+            return None
+        if self._state_src is not rec:
+            self._state = SensorState(dict(zip(self.value_names, rec[0], strict=True)),
+                                      rec[1], rec[2], rec[3])
+            self._state_src = rec
+        return self._state
+
+    def value_index(self, name: str) -> int:
+        """Position of signal ``name`` in ``latest[0]`` (InputError if the profile has no
+        such value signal)."""
+        try:
+            return self.value_names.index(name)
+        except ValueError:
+            raise InputError(f"sensor {self.name!r} has no value signal {name!r} "
+                             f"(it has {list(self.value_names)})", key=name) from None
 
     def arbitration_ids(self) -> Iterable[tuple[int, bool]]:
         return [(self.profile.arbitration_id, self.profile.extended)]
@@ -384,33 +474,36 @@ class SensorDriver:
 
     def on_frame(self, msg: can.Message, now_s: float) -> None:
         try:
-            rd = parse_sensor_frame(self.profile, msg.arbitration_id, bytes(msg.data))
+            # parse_sensor_frame's checks and arithmetic, without the dict and the reading
+            values, flags, counter = self._decode(msg.data, msg.arbitration_id)
         except FrameError as err:
             self.counters.malformed += 1
             self._events.put(HwEvent(EventKind.MALFORMED_FRAME, now_s, self.name, str(err)))
             return
-        prev = self.state
-        if rd.counter is not None and prev is not None and prev.counter is not None:
-            gap = (rd.counter - prev.counter - 1) % self._counter_mod
+        prev = self.latest
+        c = self.counters
+        if counter is not None and prev is not None and prev[2] is not None:
+            gap = (counter - prev[2] - 1) % self._counter_mod
             if gap:
-                self.counters.counter_gaps += 1
-                self.counters.lost_frames += gap
+                c.counter_gaps += 1
+                c.lost_frames += gap
                 self._events.put(HwEvent(EventKind.COUNTER_GAP, now_s, self.name,
                                          f"{gap} frame(s) lost", code=gap))
-        if rd.flags:
-            old = prev.flags if prev is not None else frozenset()
-            if rd.flags != old:
-                for flag in sorted(rd.flags - old):
+        if flags:
+            old = prev[1] if prev is not None else frozenset()
+            if flags != old:
+                for flag in sorted(flags - old):
                     self._events.put(HwEvent(EventKind.SENSOR_FLAG, now_s, self.name, flag))
-            counts = self.counters.flag_frames
-            for flag in rd.flags:
+            counts = c.flag_frames
+            for flag in flags:
                 counts[flag] = counts.get(flag, 0) + 1
-        self.counters.frames += 1
-        self.state = SensorState(rd.values, rd.flags, rd.counter, now_s)
+        c.frames += 1
+        self.latest = (values, flags, counter, now_s)
 
     def is_stale(self, now_s: float, timeout_s: float) -> bool:
         """True when no valid frame arrived within ``timeout_s`` before ``now_s``."""
-        return self.state is None or now_s - self.state.rx_time_s > timeout_s
+        rec = self.latest
+        return rec is None or now_s - rec[3] > timeout_s
 
     def drain_events(self) -> list[HwEvent]:
         with self.node._lock:

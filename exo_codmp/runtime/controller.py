@@ -184,13 +184,32 @@ class ExoController:
             raise InputError("the runtime drives one actuated joint (the knee)", key="model")
         self._ki = int(model.actuated_idx[0])
         self._hi = int(model.measured_idx[0]) if model.measured_idx.size else -1
+        # the scalar inputs (receive times, temperature, flags); the joint values travel as
+        # plain-float lists (_qv, _qdv, _refs, _tis: SafeController.step_values)
         self.inputs = safe.inputs()
         self.m = Measurements()
         self.phase = _Phase()
         self.counters = ControllerCounters()
         self.faults: list[FaultRecord] = []
         self._latched: set[str] = set()
-        self._row = recorder.row_buffer() if recorder is not None else None
+        if recorder is not None and len(recorder.columns) != len(SESSION_COLUMNS):
+            raise InputError(f"the recorder needs the {len(SESSION_COLUMNS)} session columns",
+                             key="recorder")
+        # this tick's values as plain floats (SafeController.step_values): joint positions
+        # and velocities (model order), measured accelerations (none: zero), the knee
+        # reference (q, qd, qdd) and the interaction torque the QP sees
+        nv = int(model.nv)
+        self._qv = [0.0] * nv
+        self._qdv = [0.0] * nv
+        self._qms = [0.0] * nv
+        self._refs = [0.0, 0.0, 0.0]
+        self._tis = [0.0]
+        # positions of the signals the tick reads in each sensor's values (-1: not sent)
+        self._int_i = self._signal_index(interaction, "torque_nm")
+        self._imu_i = (self._signal_index(imu, "hip_angle_rad"),
+                       self._signal_index(imu, "hip_rate_rad_s"))
+        self._foot_i = (self._signal_index(foot, "heel_force_n"),
+                        self._signal_index(foot, "toe_force_n"))
         self._tau_max = float(min(safe.monitor.config.tau_max_nm))
         prof = actuator.profile
         lo, hi = prof.t_range_nm
@@ -210,6 +229,11 @@ class ExoController:
         self.first_fault_t_s: float | None = None
         self.first_zero_after_fault_t_s: float | None = None
         self.enabled_t_s: float | None = None
+
+    @staticmethod
+    def _signal_index(driver: Any, name: str) -> int:
+        names = getattr(driver, "value_names", ()) if driver is not None else ()
+        return names.index(name) if name in names else -1
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -278,72 +302,85 @@ class ExoController:
     def _read(self, now_s: float) -> None:
         inp = self.inputs
         m = self.m
+        node = self.node
         try:
             if self.threaded:
-                self.node.check()  # the reader thread has dispatched the frames already
+                node.check()  # the reader thread has dispatched the frames already
             else:
-                self.node.poll(now_s)
+                node.poll(now_s)
         except HardwareError:
             self.counters.rx_errors += 1
             self._bus_error = True
-        if self.node.bus_off:
+        if node.bus_off:
             self._bus_error = True
-        a = self.actuator.state
+        q, qd = self._qv, self._qdv
         k = self._ki
+        act = self.actuator
+        a = act.latest  # (motor_id, p, v, tau, temperature, voltage, error, name, rx, lat)
         if a is not None:
-            inp.q[k] = a.p_rad
-            inp.qd[k] = a.v_rad_s
-            inp.actuator_t_s = a.rx_time_s
-            inp.temperature_c = a.temperature_c if a.temperature_c is not None else 25.0
-            inp.actuator_error = bool(a.error_code) or bool(self.actuator.over_temperature)
-            m.knee_rad = a.p_rad
-            m.knee_rad_s = a.v_rad_s
+            p = q[k] = a[1]
+            v = qd[k] = a[2]
+            inp.actuator_t_s = a[8]
+            temp = a[4]
+            inp.temperature_c = temp if temp is not None else 25.0
+            inp.actuator_error = bool(a[6]) or bool(act.over_temperature)
+            m.knee_rad = p
+            m.knee_rad_s = v
         else:
-            inp.q[k] = math.nan
-            inp.qd[k] = math.nan
+            q[k] = math.nan
+            qd[k] = math.nan
             inp.actuator_t_s = -math.inf
             m.knee_rad = m.knee_rad_s = math.nan
-        s = self.interaction.state
+        drv = self.interaction
+        s = drv.latest  # (values, flags, counter, rx_time_s)
         # a frame the driver rejected this tick (wrong length, the "not available" code,
         # out of range) means the sensor is sending invalid data NOW: NaN, not the last value
-        mal = self.interaction.counters.malformed
+        mal = drv.counters.malformed
         rejected = mal != self._int_malformed
         self._int_malformed = mal
         if s is not None:
-            bad = rejected or "amplifier_fault" in s.flags or "overload" in s.flags
-            tau_i = math.nan if bad else s.values.get("torque_nm", math.nan)
-            inp.interaction_nm[0] = self._qp_sign * tau_i
-            inp.interaction_t_s = s.rx_time_s
+            flags = s[1]
+            bad = rejected or (bool(flags) and ("amplifier_fault" in flags
+                                                or "overload" in flags))
+            i = self._int_i
+            tau_i = math.nan if bad or i < 0 else s[0][i]
+            self._tis[0] = self._qp_sign * tau_i
+            inp.interaction_t_s = s[3]
             m.interaction_torque_nm = tau_i
         else:
-            inp.interaction_nm[0] = math.nan
+            self._tis[0] = math.nan
             inp.interaction_t_s = -math.inf
             m.interaction_torque_nm = math.nan
-        if self.imu is not None and self._hi >= 0:
-            s = self.imu.state
-            h = self._hi
-            mal = self.imu.counters.malformed
+        h = self._hi
+        if self.imu is not None and h >= 0:
+            drv = self.imu
+            s = drv.latest
+            mal = drv.counters.malformed
             rejected = mal != self._imu_malformed
             self._imu_malformed = mal
-            if s is not None and "sensor_fault" not in s.flags and not rejected:
-                inp.q[h] = s.values.get("hip_angle_rad", math.nan)
-                inp.qd[h] = s.values.get("hip_rate_rad_s", math.nan)
-                inp.imu_t_s = s.rx_time_s
+            if s is not None and "sensor_fault" not in s[1] and not rejected:
+                vals = s[0]
+                i, j = self._imu_i
+                q[h] = vals[i] if i >= 0 else math.nan
+                qd[h] = vals[j] if j >= 0 else math.nan
+                inp.imu_t_s = s[3]
             else:
-                inp.q[h] = math.nan if s is not None else 0.0
-                inp.qd[h] = math.nan if s is not None else 0.0
-                inp.imu_t_s = s.rx_time_s if s is not None else -math.inf
-            m.hip_rad = inp.q[h]
-            m.hip_rad_s = inp.qd[h]
+                q[h] = math.nan if s is not None else 0.0
+                qd[h] = math.nan if s is not None else 0.0
+                inp.imu_t_s = s[3] if s is not None else -math.inf
+            m.hip_rad = q[h]
+            m.hip_rad_s = qd[h]
         if self.foot is not None:
-            s = self.foot.state
-            if s is not None and "sensor_fault" not in s.flags:
-                m.heel_force_n = s.values.get("heel_force_n", math.nan)
-                m.toe_force_n = s.values.get("toe_force_n", math.nan)
-                inp.foot_t_s = s.rx_time_s
+            s = self.foot.latest
+            if s is not None and "sensor_fault" not in s[1]:
+                vals = s[0]
+                i, j = self._foot_i
+                m.heel_force_n = vals[i] if i >= 0 else math.nan
+                m.toe_force_n = vals[j] if j >= 0 else math.nan
+                inp.foot_t_s = s[3]
             else:
                 m.heel_force_n = m.toe_force_n = math.nan
-                inp.foot_t_s = s.rx_time_s if s is not None else -math.inf
+                inp.foot_t_s = s[3] if s is not None else -math.inf
         inp.bus_error = self._bus_error
 
     # ------------------------------------------------------------------ the tick
@@ -351,43 +388,42 @@ class ExoController:
         """One control period at ``t_s`` (s); see the module docstring for the order."""
         self.counters.ticks += 1
         self._read(t_s)
-        ph = self.phase
-        if ph.name == "entering":
+        if self.phase.name == "entering":
             self._enter_step(t_s)
         ref = self._reference(t_s, dt_s)
-        inp = self.inputs
-        tau = self.safe.step(t_s, inp)[0]
+        tau = self.safe.step_values(t_s, self.inputs, self._qv, self._qdv, self._qms,
+                                    self._refs, self._tis)[0]
         self._after_safety(t_s, tau)
         self._send(t_s, tau)
-        self._record(t_s, ref, tau)
+        if self.recorder is not None:
+            self._record(t_s, ref)
 
     def _reference(self, t_s: float, dt_s: float) -> Reference | None:
-        inp = self.inputs
+        refs = self._refs  # q_ref, qd_ref, qdd_ref of the knee
         if self.phase.name not in ("running", "stopping"):
             # not enabled: hold the measured knee as the reference (no torque is allowed)
-            k = self._ki
-            q = inp.q[k]
-            inp.q_ref[0] = q if math.isfinite(q) else 0.0
-            inp.qd_ref[0] = 0.0
-            inp.qdd_ref[0] = 0.0
+            q = self._qv[self._ki]
+            refs[0] = q if math.isfinite(q) else 0.0
+            refs[1] = 0.0
+            refs[2] = 0.0
             return None
         ref = self.generator.update(t_s, dt_s, self.m)
         self.last_ref = ref
         if ref.valid and ref.finite:
-            inp.q_ref[0] = ref.q_rad
-            inp.qd_ref[0] = ref.qd_rad_s
-            inp.qdd_ref[0] = ref.qdd_rad_s2
+            refs[0] = ref.q_rad
+            refs[1] = ref.qd_rad_s
+            refs[2] = ref.qdd_rad_s2
         else:
             self.counters.reference_invalid += 1
-            inp.q_ref[0] = math.nan  # the safety layer latches NON_FINITE_INPUT: zero torque
-            inp.qd_ref[0] = math.nan
-            inp.qdd_ref[0] = math.nan
+            refs[0] = math.nan  # the safety layer latches NON_FINITE_INPUT: zero torque
+            refs[1] = math.nan
+            refs[2] = math.nan
         self._last_strike = ref.heel_strike
         return ref
 
     def _after_safety(self, t_s: float, tau: float) -> None:
         mon = self.monitor
-        st = mon.state.value
+        st = mon.state._value_  # the state's name (``.value`` without the property call)
         if st == "fault":
             for r in sorted(mon.faults, key=_FAULT_ORDER.index):
                 name = r.value
@@ -411,7 +447,7 @@ class ExoController:
         # anything else (a silent bus, a sensor, a limit) stays latched until reset
         if not self._latched <= _REENABLE_FAULTS:
             return
-        fresh = self.actuator.state is not None and not self.actuator.is_stale(
+        fresh = self.actuator.latest is not None and not self.actuator.is_stale(
             t_s, self.monitor.config.actuator_timeout_s) and not self.inputs.actuator_error
         if not fresh:
             self._fresh_since = math.nan
@@ -441,8 +477,7 @@ class ExoController:
         if not self.actuator.motor_mode:
             return
         try:
-            ok = self.actuator.command(t_s, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0,
-                                       tau_ff_nm=cmd)
+            ok = self.actuator.command_torque(t_s, cmd)  # p = v = kp = kd = 0
         except HardwareError:
             ok = False
         if ok:
@@ -454,35 +489,41 @@ class ExoController:
             if self._tx_fail_streak >= 3:
                 self._bus_error = True
 
-    def _record(self, t_s: float, ref: Reference | None, tau: float) -> None:
-        row = self._row
-        if row is None or self.recorder is None:
+    def _record(self, t_s: float, ref: Reference | None) -> None:
+        rec = self.recorder
+        if rec is None:
             return
-        inp = self.inputs
         k = self._ki
-        q = inp.q[k]
-        ti = self.m.interaction_torque_nm
-        row[0] = t_s
-        row[1] = q * _DEG
-        row[2] = inp.q_ref[0] * _DEG
-        row[3] = self.interaction_sign * ti / self.lever_arm_m
+        q = self._qv[k]
+        refs = self._refs
+        q_ref = refs[0]
+        m = self.m
+        ti = m.interaction_torque_nm
+        mon = self.monitor
         strike = 1.0 if (ref is not None and ref.heel_strike) else 0.0
-        row[4] = strike
-        row[5] = strike
-        row[6] = inp.q_ref[0] * _DEG
-        row[7] = inp.qd_ref[0] * _DEG
-        row[8] = inp.qd[k] * _DEG
-        row[9] = inp.q[self._hi] * _DEG if self._hi >= 0 else math.nan
-        row[10] = ti
-        row[11] = self.last_tau_nm
-        a = self.actuator.state
-        row[12] = a.tau_nm if a is not None else math.nan
-        row[13] = self.monitor.limits_nm(t_s)[0]
-        row[14] = self.m.heel_force_n
-        row[15] = ref.phase_rad if ref is not None else math.nan
-        row[16] = _SAFETY_CODE.get(self.monitor.state.value, -1)
-        row[17] = (t_s - a.rx_time_s) * 1e3 if a is not None else math.nan
-        self.recorder.append(row)
+        a = self.actuator.latest
+        h = self._hi
+        # one row of SESSION_COLUMNS, in order
+        rec.append((
+            t_s,
+            q * _DEG,
+            q_ref * _DEG,
+            self.interaction_sign * ti / self.lever_arm_m,
+            strike,
+            strike,
+            q_ref * _DEG,
+            refs[1] * _DEG,
+            self._qdv[k] * _DEG,
+            self._qv[h] * _DEG if h >= 0 else math.nan,
+            ti,
+            self.last_tau_nm,
+            a[3] if a is not None else math.nan,
+            mon.limits_nm(t_s)[0],
+            m.heel_force_n,
+            ref.phase_rad if ref is not None else math.nan,
+            _SAFETY_CODE.get(mon.state._value_, -1),
+            (t_s - a[8]) * 1e3 if a is not None else math.nan,
+        ))
 
     # ------------------------------------------------------------------ enable / stop
     def start(self, t_s: float) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,10 @@ class SessionRecorder:
         self.block_rows = int(block_rows)
         self.max_rows = max_rows
         self._blocks: list[np.ndarray] = [np.full((self.block_rows, len(cols)), np.nan)]
+        # a tuple row is packed straight into the block's bytes (no numpy conversion)
+        self._pack = struct.Struct(f"{len(cols)}d").pack_into
+        self._row_bytes = 8 * len(cols)
+        self._buf = self._blocks[-1].data.cast("B")
         self._n_in_block = 0
         self.rows = 0
         self.dropped = 0
@@ -67,16 +72,26 @@ class SessionRecorder:
         """A fresh NaN row vector the caller can keep and fill in place every tick."""
         return np.full(len(self.columns), np.nan)
 
-    def append(self, row: np.ndarray) -> None:
-        """Copy one row (shape ``(n_columns,)``) into the buffers."""
+    def append(self, row: np.ndarray | Sequence[float]) -> None:
+        """Copy one row (``n_columns`` values: an array, or a tuple of floats, which is
+        packed into the block without a numpy conversion) into the buffers."""
         if self.max_rows is not None and self.rows >= self.max_rows:
             self.dropped += 1
             return
-        if self._n_in_block == self.block_rows:
-            self._blocks.append(np.full((self.block_rows, len(self.columns)), np.nan))
-            self._n_in_block = 0
-        self._blocks[-1][self._n_in_block] = row
-        self._n_in_block += 1
+        n = self._n_in_block
+        if n == self.block_rows:
+            block = np.full((self.block_rows, len(self.columns)), np.nan)
+            self._blocks.append(block)
+            self._buf = block.data.cast("B")
+            n = 0
+        if type(row) is tuple and len(row) * 8 == self._row_bytes:
+            try:
+                self._pack(self._buf, n * self._row_bytes, *row)
+            except struct.error:  # not all floats: numpy converts (or raises) as before
+                self._blocks[-1][n] = row
+        else:
+            self._blocks[-1][n] = row
+        self._n_in_block = n + 1
         self.rows += 1
 
     def array(self) -> np.ndarray:
@@ -94,6 +109,7 @@ class SessionRecorder:
         """Forget the rows (keeps the first block)."""
         del self._blocks[1:]
         self._blocks[0].fill(np.nan)
+        self._buf = self._blocks[0].data.cast("B")
         self._n_in_block = 0
         self.rows = 0
         self.dropped = 0

@@ -26,13 +26,18 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
+from typing import Any
 
 from exo_codmp.config import SafetyConfig
 from exo_codmp.errors import InputError
 
 __all__ = ["FAULT_REACTIONS", "FaultReason", "Reaction", "SafetyInputs", "SafetyMonitor",
            "SafetyState", "SafetyVerdict"]
+
+
+_NONE: frozenset[Any] = frozenset()
 
 
 class SafetyState(enum.Enum):
@@ -164,7 +169,7 @@ class SafetyMonitor:
         self._d_max = pj("damping_tau_max_nm", n)
         self._state = SafetyState.DISABLED
         self._faults: list[FaultReason] = []
-        self._active: set[FaultReason] = set()
+        self._active: AbstractSet[FaultReason] = _NONE
         self._cmd = [0.0] * n
         self._t_enter = 0.0
         self._fade_from = list(self._tau_max)
@@ -173,6 +178,14 @@ class SafetyMonitor:
         self._solver_streak = 0
         self._counts: dict[FaultReason, int] = {r: 0 for r in FaultReason}
         self.refused_reasons: frozenset[FaultReason] = frozenset()
+        # the fast check's constants (the configuration is frozen)
+        self._to_act = config.actuator_timeout_s
+        self._to_int = config.interaction_timeout_s
+        self._to_imu = config.imu_timeout_s
+        self._to_foot = config.foot_timeout_s
+        self._temp_max = config.temperature_max_c
+        self._ramp_s = config.enable_ramp_s
+        self._fade_s = config.fade_out_s
 
     # ------------------------------------------------------------------ properties
     @property
@@ -253,12 +266,12 @@ class SafetyMonitor:
         if st is SafetyState.ACTIVE:
             return self._tau_max
         if st is SafetyState.ENABLING:
-            ramp = self.config.enable_ramp_s
+            ramp = self._ramp_s
             frac = 1.0 if ramp <= 0.0 else (now_s - self._t_enter) / ramp
             frac = 0.0 if not frac > 0.0 else (1.0 if frac > 1.0 else frac)
             return tuple(t * frac for t in self._tau_max)
         if st is SafetyState.SAFE_STOP:
-            frac = 1.0 - (now_s - self._t_enter) / self.config.fade_out_s
+            frac = 1.0 - (now_s - self._t_enter) / self._fade_s
             frac = 0.0 if not frac > 0.0 else (1.0 if frac > 1.0 else frac)
             return tuple(t * frac for t in self._fade_from)
         if st is SafetyState.FAULT and self.reaction is Reaction.DAMPING:
@@ -266,7 +279,70 @@ class SafetyMonitor:
         return (0.0,) * self.n
 
     # ------------------------------------------------------------------ the tick
-    def _conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
+    def _all_clear(self, now_s: float, inp: SafetyInputs) -> bool:
+        """True only if no fault condition holds (the common tick, checked in one pass of
+        comparisons); False means "look closely" (:meth:`_conditions` names the reasons).
+
+        Every comparison is written so that NaN fails it; finiteness of every value is
+        checked through one sum (finite only if every term is; an overflow to inf just
+        sends the tick to the full check).
+        """
+        if (inp.actuator_error or inp.bus_error or inp.deadline_missed or inp.operator_stop
+                or not inp.solver_ok or not now_s >= self._last_now):
+            return False
+        n = self.n
+        q, qd, ti, req = (inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm,
+                          inp.torque_request_nm)
+        if not (len(q) == n and len(qd) == n and len(ti) == n and len(req) == n):
+            return False
+        if not abs(now_s - inp.actuator_t_s) <= self._to_act:
+            return False
+        temp = inp.actuator_temperature_c
+        if not temp <= self._temp_max:
+            return False
+        total = now_s + inp.actuator_t_s + temp + sum(q) + sum(qd) + sum(ti) + sum(req)
+        total += sum(inp.other)
+        to = self._to_int
+        if to is not None:
+            t = inp.interaction_t_s
+            if not abs(now_s - t) <= to:
+                return False
+            total += t
+        to = self._to_imu
+        if to is not None:
+            t_opt = inp.imu_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to:
+                return False
+            total += t_opt
+        to = self._to_foot
+        if to is not None:
+            t_opt = inp.foot_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to:
+                return False
+            total += t_opt
+        if not total - total == 0.0:
+            return False
+        qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
+        for i in range(n):
+            if not (qmin[i] <= q[i] <= qmax[i] and abs(qd[i]) <= qdmax[i]
+                    and abs(ti[i]) <= imax[i]):
+                return False
+        return True
+
+    def _conditions(self, now_s: float, inp: SafetyInputs) -> AbstractSet[FaultReason]:
+        try:
+            clear = self._all_clear(now_s, inp)
+        except (TypeError, ValueError, ArithmeticError):
+            clear = False
+        if clear:
+            # what the full check does with deadline_missed False and solver_ok True
+            self._deadline_streak = 0
+            self._solver_streak = 0
+            return _NONE
+        return self._all_conditions(now_s, inp)
+
+    def _all_conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
+        """Every fault condition that holds, by name (the full check)."""
         c = self.config
         n = self.n
         found: set[FaultReason] = set()
@@ -349,7 +425,7 @@ class SafetyMonitor:
         """
         found = self._conditions(now_s, inputs)
         self._active = found
-        if math.isfinite(now_s) and now_s > self._last_now:
+        if now_s > self._last_now and now_s - now_s == 0.0:  # finite and later
             self._last_now = now_s
         now = self._last_now
         st = self._state
@@ -364,7 +440,7 @@ class SafetyMonitor:
                 if reason not in self._faults:
                     self._faults.append(reason)
                     self._counts[reason] += 1
-        if st is SafetyState.ENABLING and now - self._t_enter >= self.config.enable_ramp_s:
+        if st is SafetyState.ENABLING and now - self._t_enter >= self._ramp_s:
             self._state = st = SafetyState.ACTIVE
 
         cmd = self._cmd
@@ -386,11 +462,12 @@ class SafetyMonitor:
                 target = -self._b[i] * v if math.isfinite(v) else 0.0
                 cmd[i] = self._clip(i, target, self._d_max[i])
             return tuple(cmd)
-        limits = self.limits_nm(now)
+        limits = self._tau_max if st is SafetyState.ACTIVE else self.limits_nm(now)
         req = inputs.torque_request_nm
+        clip = self._clip
         for i in range(n):
-            cmd[i] = self._clip(i, req[i], limits[i])
-        if (st is SafetyState.SAFE_STOP and now - self._t_enter >= self.config.fade_out_s
+            cmd[i] = clip(i, req[i], limits[i])
+        if (st is SafetyState.SAFE_STOP and now - self._t_enter >= self._fade_s
                 and not any(cmd)):
             self._state = SafetyState.DISABLED
         return tuple(cmd)

@@ -68,7 +68,8 @@ def test_acceleration_bounds() -> None:
 
 
 def test_qp_agrees_with_closed_form_over_random_states(knee_model: LegModel) -> None:
-    cfg = ControllerConfig()
+    # OSQP's time limit is wall time: lifted so the solve count does not depend on the load
+    cfg = ControllerConfig(osqp=dataclasses.replace(OsqpConfig(), time_limit_s=1.0))
     qp = TrackingController(knee_model, cfg)
     cf = TrackingController(knee_model, cfg, solver="closed_form")
     rng = np.random.default_rng(11)

@@ -117,3 +117,42 @@ def test_parse_sensor_frame_equals_the_generic_code(name: str, data: bytes, arb:
             assert got == want
             if got[0] == "ok":
                 assert all(math.isfinite(v) for v in got[1][0].values())
+
+
+_TORQUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-200.0, 200.0),
+                    st.integers(-300, 300), st.sampled_from([0.0, -0.0, 1e-300, -1e-300]))
+
+
+@pytest.mark.parametrize("policy", ["clamp", "refuse"])
+@pytest.mark.parametrize("name", ACTUATORS)
+@settings(max_examples=80)
+@given(tau=_TORQUE)
+def test_torque_only_command_equals_make_command(name: str, policy: str, tau: float) -> None:
+    # the driver's pure-torque path (p = v = kp = kd = 0): the same bytes whenever it
+    # answers; None (the driver then takes make_command) for anything it cannot vouch for
+    from exo_codmp.hw.codec import _CommandPlan
+
+    p = replace(_ACT[name], out_of_range=policy)
+    got = _CommandPlan(p).torque_only_data(tau)
+    want = _outcome(make_command, p, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0, tau_ff_nm=tau)
+    if got is not None:
+        assert want[0] == "ok" and want[1].data == got and not want[1].clamped
+    else:
+        assert (type(tau) is not float or not math.isfinite(tau)
+                or want[0] != "ok" or want[1].clamped or want[1].data in
+                SPECIAL_PAYLOADS.values())
+
+
+@pytest.mark.parametrize("name", ACTUATORS)
+def test_torque_only_command_over_the_whole_range(name: str) -> None:
+    from exo_codmp.hw.codec import _CommandPlan
+
+    p = _ACT[name]
+    plan = _CommandPlan(p)
+    lo, hi = p.t_range_nm
+    for k in range(2001):
+        tau = lo + (hi - lo) * k / 2000.0
+        got = plan.torque_only_data(tau * p.axis_direction)
+        want = ref.make_command(p, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0,
+                                tau_ff_nm=tau * p.axis_direction)
+        assert got == want[1] or (got is None and plan.zero_bits is None)

@@ -4,6 +4,7 @@ buses (send raising, recv raising, error frames, bus-off)."""
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import math
 from dataclasses import replace
@@ -13,7 +14,7 @@ import can
 import pytest
 from hw_helpers import KP_FAULT, Responder
 
-from exo_codmp.errors import HardwareError
+from exo_codmp.errors import HardwareError, InputError
 from exo_codmp.hw import (
     ActuatorDriver,
     BusError,
@@ -379,4 +380,70 @@ def test_refuse_profile_driver(vpair: tuple[can.BusABC, can.BusABC]) -> None:
     with pytest.raises(CommandRangeError):
         act.command(0.0, p_rad=0, v_rad_s=0, kp=0, kd=0, tau_ff_nm=18.5)
     assert act.counters.tx_commands == 0
+    node.close()
+
+
+def test_command_torque_sends_what_command_sends(vpair: tuple[can.BusABC, can.BusABC]) -> None:
+    # the pure-torque fast path and the general command: the same frames and counters,
+    # including torques it hands to the general path (out of range: clamped; NaN: refused)
+    host, dev = vpair
+    node = CanNode(host)
+    act = ActuatorDriver(node, PROF)
+    with pytest.raises(DriverStateError):
+        act.command_torque(0.0, 1.0)
+    act.enter_motor_mode(0.0)
+    dev.recv(timeout=0)
+    taus = [0.0, -0.0, 1.234, -17.9, 18.0, -18.0, 25.0, -40.0, 3, 1e-300]
+    sent: list[bytes] = []
+    for k, tau in enumerate(taus):
+        t = 0.001 * (k + 1)
+        assert act.command_torque(t, tau)
+        fast = dev.recv(timeout=0)
+        assert act.command(t, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0, tau_ff_nm=tau)
+        slow = dev.recv(timeout=0)
+        assert fast is not None and slow is not None
+        assert (fast.arbitration_id, fast.is_extended_id, fast.dlc, bytes(fast.data)) == (
+            slow.arbitration_id, slow.is_extended_id, slow.dlc, bytes(slow.data))
+        sent.append(bytes(fast.data))
+    assert act.counters.tx_commands == 2 * len(taus)
+    assert act.counters.clamped_commands == 4  # 25 and -40, once per path
+    with pytest.raises(CommandRangeError):
+        act.command_torque(1.0, math.nan)
+    assert dev.recv(timeout=0) is None  # nothing sent for NaN
+    assert sent[0] == sent[1] == sent[-1] and sent[4] == sent[6]  # ±0, 1e-300; 18 = clamp 25
+    act.set_zero(2.0)
+    assert not act.command_torque(2.0 + PROF.zero_blackout_s / 2, 1.0)  # held
+    assert act.counters.held_in_blackout == 1
+    node.close()
+
+
+def test_state_objects_follow_the_latest_frame(vpair: tuple[can.BusABC, can.BusABC]) -> None:
+    host, dev = vpair
+    node = CanNode(host)
+    act = ActuatorDriver(node, PROF)
+    tq = SensorDriver(node, TORQUE)
+    assert act.state is None and act.latest is None and tq.state is None
+    assert tq.value_names == ("torque_nm", "status")
+    assert tq.value_index("torque_nm") == 0
+    with pytest.raises(InputError):
+        tq.value_index("nope")
+    for k in range(3):
+        dev.send(make_reply(PROF, motor_id=1, p_rad=0.1 * k, v_rad_s=-1.0, tau_nm=2.0,
+                            temperature_c=35.0).to_message())
+        dev.send(make_sensor_frame(TORQUE, torque_nm=0.5 * k, status=0b1 if k == 2 else 0,
+                                   counter=k).to_message())
+        node.poll(0.01 * k)
+        st = act.state
+        assert st is act.state  # built once per frame
+        assert st is not None and (st.p_rad, st.rx_time_s) == (act.latest[1], 0.01 * k)
+        assert st.p_rad == pytest.approx(0.1 * k, abs=1e-3) and st.temperature_c == 35.0
+        assert tuple(dataclasses.astuple(st)) == act.latest
+        s = tq.state
+        assert s is not None and s.values == {"torque_nm": pytest.approx(0.5 * k, abs=0.01),
+                                              "status": float(k == 2)}
+        assert s.rx_time_s == 0.01 * k and s.counter == k
+        assert s.flags == (frozenset({"overload"}) if k == 2 else frozenset())
+        assert s is tq.state
+    assert not tq.is_stale(0.025, 0.01) and tq.is_stale(0.031, 0.01)
+    assert not act.is_stale(0.025, 0.01) and act.is_stale(0.031, 0.01)
     node.close()
