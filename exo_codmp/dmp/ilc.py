@@ -95,49 +95,96 @@ class PhaseILC:
         self.L = positive_float(L, "L", allow_zero=True)
         self.c = positive_float(c, "c", allow_zero=True)
         self.bound = None if bound is None else positive_float(bound, "bound")
-        self.feedforward: FloatArray = np.zeros(self.n_bins)
-        self._sums = np.zeros(self.n_bins)
-        self._counts = np.zeros(self.n_bins)
+        self._bins_per_rad = self.n_bins / TWO_PI
+        self.feedforward = np.zeros(self.n_bins)
+        self._sums = [0.0] * self.n_bins
+        self._counts = [0.0] * self.n_bins
         self.cycles = 0
+
+    @property
+    def feedforward(self) -> FloatArray:
+        """The learned F_c per phase bin, shape (n_bins,), read-only. Assign a new array to
+        change it (assigning refreshes the plain-float copy the per-sample methods read)."""
+        return self._ff
+
+    @feedforward.setter
+    def feedforward(self, value: Any) -> None:
+        ff = np.array(value, dtype=np.float64)
+        if ff.shape != (self.n_bins,):
+            raise DMPInputError(f"must have shape ({self.n_bins},), got {ff.shape}",
+                                key="feedforward")
+        ff.flags.writeable = False  # an in-place edit would bypass the plain-float copy
+        self._ff = ff
+        self._ff_list = ff.tolist()
 
     def reset(self) -> None:
         """Forget everything learned (F_c = 0) and the running cycle's record."""
         self.feedforward = np.zeros(self.n_bins)
-        self._sums = np.zeros(self.n_bins)
-        self._counts = np.zeros(self.n_bins)
+        self._sums = [0.0] * self.n_bins
+        self._counts = [0.0] * self.n_bins
         self.cycles = 0
 
     def feedforward_at(self, phase: float) -> float:
-        """F_c at ``phase`` (circular linear interpolation between bin centres)."""
-        j0, j1, a = bin_interp(phase, self.n_bins)
-        ff = self.feedforward
-        return float((1.0 - a) * ff[j0] + a * ff[j1])
+        """F_c at ``phase`` (circular linear interpolation between bin centres; the same
+        arithmetic as :func:`bin_interp`, in plain floats)."""
+        n = self.n_bins
+        x = (phase % TWO_PI) * self._bins_per_rad - 0.5
+        j0f = math.floor(x)
+        a = x - j0f
+        j0 = j0f % n
+        ff = self._ff_list
+        return (1.0 - a) * ff[j0] + a * ff[j0 + 1 if j0 + 1 < n else 0]
 
     def coupling(self, phase: float, e: float) -> float:
         """Eq. 15: ``C = c e + F_c(phase)``; ``e = -force`` (Eq. 17)."""
-        if not (math.isfinite(phase) and math.isfinite(e)):
+        if not (phase - phase == 0.0 and e - e == 0.0):  # not finite
             raise DMPInputError("phase and e must be finite", key="e")
         return self.c * e + self.feedforward_at(phase)
 
     def record(self, phase: float, e: float) -> None:
         """Accumulate the error ``e`` of the running cycle in the bin of ``phase``."""
-        if not (math.isfinite(phase) and math.isfinite(e)):
+        if not (phase - phase == 0.0 and e - e == 0.0):
             raise DMPInputError("phase and e must be finite", key="e")
-        j = int(phase_bin(phase, self.n_bins))
+        n = self.n_bins
+        j = int((phase % TWO_PI) * self._bins_per_rad)
+        if j >= n:
+            j = n - 1
         self._sums[j] += e
         self._counts[j] += 1.0
 
-    def end_cycle(self) -> None:
-        """Eq. 16 with the recorded cycle: ``F_c <- Q (F_c + L e)``, clipped to ``bound``."""
-        e = fill_bins(self._sums, self._counts)
-        if e is not None:
-            ff = self.Q * (self.feedforward + self.L * e)
+    def cycle_error(self) -> FloatArray | None:
+        """Per-bin mean of the errors recorded in the running cycle, shape (n_bins,) (empty
+        bins filled by circular interpolation), or None if nothing was recorded."""
+        return fill_bins(np.array(self._sums), np.array(self._counts))
+
+    def remove_from_cycle(self, values: Any) -> None:
+        """Subtract ``values`` (per bin, shape (n_bins,)) from every error recorded in the
+        running cycle: the next :meth:`end_cycle` learns ``e - values`` in the visited bins."""
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != (self.n_bins,) or not np.all(np.isfinite(v)):
+            raise DMPInputError(f"must be {self.n_bins} finite values", key="values")
+        self._sums = (np.array(self._sums) - v * np.array(self._counts)).tolist()
+
+    def end_cycle(self, weight: float = 1.0) -> None:
+        """Eq. 16 with the recorded cycle: ``F_c <- Q (F_c + L e)``, clipped to ``bound``.
+
+        ``weight`` in [0, 1] blends the update with keeping F_c as it is,
+        ``F_c <- F_c + weight (Q (F_c + L e) - F_c)``: 1 (default) is Eq. 16, 0 skips the cycle
+        (neither learning nor forgetting), for cycles known not to repeat (a transient).
+        """
+        if not 0.0 <= weight <= 1.0:
+            raise DMPInputError(f"must be in [0, 1], got {weight!r}", key="weight")
+        e = fill_bins(np.array(self._sums), np.array(self._counts))
+        if e is not None and weight > 0.0:
+            ff = self.Q * (self._ff + self.L * e)
+            if weight < 1.0:
+                ff = self._ff + weight * (ff - self._ff)
             if self.bound is not None:
                 np.clip(ff, -self.bound, self.bound, out=ff)
             self.feedforward = ff
             self.cycles += 1
-        self._sums = np.zeros(self.n_bins)
-        self._counts = np.zeros(self.n_bins)
+        self._sums = [0.0] * self.n_bins
+        self._counts = [0.0] * self.n_bins
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready state (learned feedforward and the running cycle's record)."""
@@ -174,9 +221,9 @@ class PhaseILC:
         except DMPInputError as err:
             raise DMPInputError(err.message, source=source, key=err.key) from err
         obj.feedforward = np.array(get_float_list(d, "feedforward", n, source=source))
-        obj._sums = np.array(get_float_list(d, "sums", n, source=source))
-        obj._counts = np.array(get_float_list(d, "counts", n, source=source))
-        if (obj._counts < 0).any():
+        obj._sums = [float(v) for v in get_float_list(d, "sums", n, source=source)]
+        obj._counts = [float(v) for v in get_float_list(d, "counts", n, source=source)]
+        if any(c < 0 for c in obj._counts):
             raise DMPInputError("must be >= 0", source=source, key="counts")
         obj.cycles = get_int(d, "cycles", source=source)
         return obj

@@ -324,6 +324,7 @@ class PeriodicDMP:
         self.y = 0.0
         self.z = 0.0
         self.phase = 0.0
+        self._ftab_n = 0
         self._refresh()
 
     # ------------------------------------------------------------------ internals
@@ -341,7 +342,9 @@ class PeriodicDMP:
     def period_s(self, value: float) -> None:
         self._period_s = positive_float(value, "period_s")
         if hasattr(self, "_w"):
-            self._refresh()
+            # only tau changes: the basis and weight caches stay; :meth:`step` re-derives its
+            # discretisation when tau differs from the one it was computed for
+            self._tau_f = float(self.tau)
 
     @property
     def weights(self) -> FloatArray:
@@ -367,14 +370,44 @@ class PeriodicDMP:
         self._tau_f = float(self.tau)
         self._cache_key: tuple[float, float] = (math.nan, math.nan)
         self._disc = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+        n_tab = self._ftab_n
+        if n_tab:
+            ph = TWO_PI * np.arange(n_tab + 1, dtype=np.float64) / n_tab
+            self._ftab: list[float] | None = [float(v) for v in self.forcing(ph)]
+            self._ftab[n_tab] = self._ftab[0]
+        else:
+            self._ftab = None
+
+    def use_forcing_table(self, n_points: int | None = 4096) -> None:
+        """Make :meth:`step` read f (Eq. 4) from a table instead of summing the basis.
+
+        The table holds f at ``n_points`` phases evenly on [0, 2 pi) and is read by linear
+        interpolation; it is rebuilt whenever the weights change (``n_points`` x ``n_basis``
+        kernel evaluations, vectorised). The interpolation error is at most
+        ``(2 pi / n_points)^2 / 8 max|f''|``: with 4096 points and the paper's 25 kernels
+        (h = 25) about 1e-6 of the range of f. ``None`` or 0 restores the exact sum.
+        :meth:`rollout` and :meth:`forcing` always use the exact sum.
+
+        Parameters
+        ----------
+        n_points : int or None
+            Table size (64..65536), or None/0 for the exact per-step sum.
+        """
+        if n_points:
+            n = positive_int(n_points, "n_points", minimum=64)
+            if n > 65536:
+                raise DMPInputError(f"must be <= 65536, got {n}", key="n_points")
+            self._ftab_n = n
+        else:
+            self._ftab_n = 0
+        self._refresh()
 
     def set_weights(self, weights: Any) -> None:
         """Replace the weights (array (n_basis,)) and refresh the step caches."""
         w = as_finite_1d(weights, "weights")
         if w.size != self.n_basis:
             raise DMPInputError(f"must have {self.n_basis} entries", key="weights")
-        self.weights = w.copy()
-        self._refresh()
+        self.weights = w.copy()  # the setter refreshes the step caches
 
     def _require_fitted(self) -> None:
         if not self.fitted:
@@ -512,6 +545,15 @@ class PeriodicDMP:
         self.phase = ph
 
     def _forcing_float(self, phase: float) -> float:
+        tab = self._ftab
+        if tab is not None:
+            n = self._ftab_n
+            x = (phase % TWO_PI) * (n / TWO_PI)
+            i = int(x)
+            if i >= n:
+                i = n - 1
+            f0 = tab[i]
+            return f0 + (x - i) * (tab[i + 1] - f0)
         cp = math.cos(phase)
         sp = math.sin(phase)
         num = 0.0

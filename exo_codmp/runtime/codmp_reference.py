@@ -20,15 +20,24 @@ So when the exoskeleton pushes the knee into flexion (it leads the wearer), ``C 
 reference yields towards extension, and the ILC learns, per phase bin, the offset that removes
 that push in the next cycles: the interaction torque falls from cycle to cycle.
 
-Gait events: the heel force of the foot sensor feeds the signals layer's streaming
+Gait phase: the heel force of the foot sensor feeds the signals layer's streaming
 heel-strike detector (:class:`StrideMeanClock`, a :class:`~exo_codmp.runtime.reference.GaitClock`
-whose stride estimate is the MEAN OF THE LAST ``stride_window`` STRIDES, default 2); the
-stride estimate sets the DMP period (tau = T / 2 pi, Eq. 6) and the DMP phase is pulled
-towards the gait phase (a first-order phase lock, gain ``phase_gain`` 1/s). The two-stride
-mean lags a cadence change by half a stride (the exponential average of weight 0.5 used
-before: about one stride more) and cancels a long/short alternation of strides, which the
-last stride alone (``stride_window = 1``) feeds straight into the phase (docs/runtime.md,
-"Phase estimation and cadence changes", has the measurements). Online incremental regression
+whose stride estimate is the MEAN OF THE LAST ``stride_window`` STRIDES, default 2). Between
+heel strikes the phase comes from the thigh IMU
+(:class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`: the thigh angle against its
+integral, with a map to the gait phase learned at every heel strike), which follows a cadence
+change within the stride instead of one stride or more later; the DMP period follows its phase
+rate (tau = 1 / omega, Eq. 6) and the DMP phase is locked to it (gain ``thigh_phase_gain``).
+When the thigh phase is not available (no IMU, NaN, not learned yet, standing, or more than
+``thigh_phase_max_dev`` of a cycle away from the heel-strike phase) the heel-strike phase
+``2 pi (t - t_strike) / T`` is used: the stride estimate sets the period and the lock gain
+is ``phase_gain``. The lock may stop the DMP phase but never runs it backwards. The ILC
+update of a cycle whose stride differs from the one before can be de-weighted
+(``ilc_transient_change``): the transient of a cadence change does not repeat, so learning it
+costs the cycles after it (docs/runtime.md, "Phase estimation and cadence changes", has the
+measurements). The DMP's forcing term is read from a table (``forcing_table`` points) and
+the ILC in plain floats: one :meth:`CoDMPReference.update` costs about 9 µs. Online
+incremental regression
 (Eqs. 8-10, the DMP layer's :class:`~exo_codmp.dmp.FullRLS`), optional, updates the shape from
 the wearer's knee, estimated as ``q_exo - tau_int / k_cuff`` (the cuff's deflection removed);
 the new weights are installed at heel strikes only, so the reference never jumps mid-stride.
@@ -49,6 +58,7 @@ from exo_codmp.runtime.reference import (
     GaitClock,
     Measurements,
     Reference,
+    ThighPhaseEstimator,
 )
 
 __all__ = ["CoDMPReference", "StrideMeanClock", "codmp_factory"]
@@ -131,6 +141,34 @@ class CoDMPReference:
         Override the model's ILC gains (Eqs. 15-16) for the exoskeleton (None: keep).
     ilc_bound:
         Bound on the learned feedforward ``|F_c|`` (coupling units, N; None: the model's).
+    thigh_phase:
+        Estimate the phase within the stride from the thigh IMU
+        (:class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`) when it is learned and
+        agrees with the heel-strike phase; else (no IMU, NaN, standing, disagreement) the
+        heel-strike phase is used, as with False.
+    thigh_phase_gain:
+        Phase-lock gain (1/s) of the DMP phase to the thigh phase.
+    thigh_phase_max_dev:
+        Largest disagreement (fraction of a cycle) between the thigh and the heel-strike
+        phase for which the thigh phase is used (default 0.25: a +20 % cadence step leaves
+        the heel-strike phase 1/6 of a cycle behind by the end of the first faster stride).
+    thigh_options:
+        Keyword options of :class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`.
+    forcing_table:
+        Points of the DMP's forcing table (:meth:`PeriodicDMP.use_forcing_table`; None: the
+        exact per-step kernel sum; ``"auto"``, the default: 4096, or None with
+        ``online_regression``, whose weight updates would rebuild the table, ~1 ms, at every
+        heel strike).
+    ilc_transient_change:
+        De-weight the ILC update (Eq. 16) of a cycle whose stride differs from the one before
+        by the relative change ``d``: weight ``1 / (1 + (d / ilc_transient_change)^2)``
+        (:meth:`PhaseILC.end_cycle`); None (default): every cycle has weight 1 (the paper).
+    ilc_cadence_scaled, ilc_cadence_power:
+        A second ILC channel (default off): ``C += k (omega / omega_model)^p y''(phi)``,
+        ``y''`` the model cycle's curvature in phase (unit RMS, per ILC bin) and ``k`` (N)
+        learned by Eq. 16 from the part of each cycle's error along that shape, which the
+        phase table then does not learn; so that part of the learned coupling follows the
+        cadence (``omega`` the DMP's phase rate, ``p = ilc_cadence_power``, default 1).
     """
 
     name = "codmp"
@@ -158,6 +196,14 @@ class CoDMPReference:
         ilc_c: float | None = None,
         ilc_bound: float | None = 60.0,
         stride_window: int = 2,
+        thigh_phase: bool = True,
+        thigh_phase_gain: float = 30.0,
+        thigh_phase_max_dev: float = 0.25,
+        forcing_table: int | str | None = "auto",
+        thigh_options: dict[str, Any] | None = None,
+        ilc_transient_change: float | None = None,
+        ilc_cadence_scaled: bool = False,
+        ilc_cadence_power: float = 1.0,
     ) -> None:
         from exo_codmp.dmp import PhaseILC
 
@@ -179,7 +225,34 @@ class CoDMPReference:
                 1 <= stride_window <= 8):
             raise InputError(f"must be an integer in 1..8, got {stride_window!r}",
                              key="reference.stride_window")
+        if not isinstance(thigh_phase, bool):
+            raise InputError(f"must be true or false, got {thigh_phase!r}",
+                             key="reference.thigh_phase")
+        if isinstance(thigh_phase_gain, bool) or not isinstance(thigh_phase_gain, (int, float)) \
+                or not (math.isfinite(thigh_phase_gain) and thigh_phase_gain >= 0):
+            raise InputError(f"must be a finite number >= 0, got {thigh_phase_gain!r}",
+                             key="reference.thigh_phase_gain")
+        if ilc_transient_change is not None and (
+                isinstance(ilc_transient_change, bool)
+                or not isinstance(ilc_transient_change, (int, float))
+                or not (math.isfinite(ilc_transient_change) and ilc_transient_change > 0)):
+            raise InputError(f"must be a number > 0 or absent, got {ilc_transient_change!r}",
+                             key="reference.ilc_transient_change")
+        if isinstance(thigh_phase_max_dev, bool) or not isinstance(
+                thigh_phase_max_dev, (int, float)) or not 0.0 < thigh_phase_max_dev <= 0.5:
+            raise InputError(f"must be a fraction of the cycle in (0, 0.5], got "
+                             f"{thigh_phase_max_dev!r}", key="reference.thigh_phase_max_dev")
         self.dmp = dmp
+        if forcing_table == "auto":
+            # a table rebuild costs ~1 ms: not at every heel strike of the online regression
+            forcing_table = None if online_regression else 4096
+        if isinstance(forcing_table, str):
+            raise InputError(f"must be a number of points, \"auto\" or absent, got "
+                             f"{forcing_table!r}", key="reference.forcing_table")
+        try:
+            dmp.use_forcing_table(forcing_table)
+        except InputError as err:
+            raise InputError(err.message, key="reference.forcing_table") from err
         self.ilc = PhaseILC() if ilc is None else ilc
         gains: tuple[tuple[str, float | None], ...] = (
             ("Q", ilc_Q), ("L", ilc_L), ("c", ilc_c), ("bound", ilc_bound))
@@ -193,8 +266,8 @@ class CoDMPReference:
                                  key=f"reference.ilc_{name}")
             setattr(self.ilc, name, float(val))
         if self.ilc.bound is not None:
-            np.clip(self.ilc.feedforward, -self.ilc.bound, self.ilc.bound,
-                    out=self.ilc.feedforward)
+            self.ilc.feedforward = np.clip(self.ilc.feedforward, -self.ilc.bound,
+                                           self.ilc.bound)
         self.coupling_sign = int(coupling_sign)
         self.lever_arm_m = float(lever_arm_m)
         self.interaction_sign = float(interaction_sign)
@@ -210,6 +283,36 @@ class CoDMPReference:
         self.gait = StrideMeanClock(
             float(period_s) if period_s is not None else self.model_period_s,
             window=self.stride_window)
+        if thigh_options is not None and not isinstance(thigh_options, dict):
+            raise InputError("must be a table of ThighPhaseEstimator options",
+                             key="reference.thigh_options")
+        try:
+            self.thigh: ThighPhaseEstimator | None = (
+                ThighPhaseEstimator(**(thigh_options or {})) if thigh_phase else None)
+        except TypeError as err:
+            raise InputError(f"bad thigh-phase option: {err}",
+                             key="reference.thigh_options") from err
+        self.thigh_phase_gain = float(thigh_phase_gain)
+        self.thigh_phase_max_dev = float(thigh_phase_max_dev)
+        self._max_dev_rad = TWO_PI * self.thigh_phase_max_dev
+        self._w_model = TWO_PI / float(dmp.period_s)
+        self.ilc_transient_change = (None if ilc_transient_change is None
+                                     else float(ilc_transient_change))
+        self.ilc_weight_last = 1.0
+        if not isinstance(ilc_cadence_scaled, bool):
+            raise InputError(f"must be true or false, got {ilc_cadence_scaled!r}",
+                             key="reference.ilc_cadence_scaled")
+        if isinstance(ilc_cadence_power, bool) or not isinstance(
+                ilc_cadence_power, (int, float)) or not 0.0 <= ilc_cadence_power <= 3.0:
+            raise InputError(f"must be a number in [0, 3], got {ilc_cadence_power!r}",
+                             key="reference.ilc_cadence_power")
+        self.ilc_cadence_scaled = ilc_cadence_scaled
+        self.ilc_cadence_power = float(ilc_cadence_power)
+        self.cadence_coef = 0.0  # N: the learned coefficient of the cadence-scaled shape
+        self._shape: list[float] = []
+        if ilc_cadence_scaled:
+            self._shape = self._curvature_shape(self.ilc.n_bins)
+        self._shape_per_rad = self.ilc.n_bins / TWO_PI
         self._ilc0 = self.ilc.to_dict()
         self._weights0 = dmp.weights.copy()
         self.rls: Any = None
@@ -274,6 +377,10 @@ class CoDMPReference:
         self.last_e_n = 0.0
         self.last_C = 0.0
         self._reg_prev: tuple[float, float] | None = None
+        self.thigh_ticks = 0
+        self._thigh_on = False
+        if self.thigh is not None:
+            self.thigh.reset(self.gait.period_s)
 
     def reset(self, t_s: float, measurements: Measurements) -> None:
         """Start at ``t_s``: the DMP from the measured knee (at rest), phase 0, ILC kept."""
@@ -287,6 +394,7 @@ class CoDMPReference:
         from exo_codmp.dmp import PhaseILC
 
         self.ilc = PhaseILC.from_dict(self._ilc0)
+        self.cadence_coef = 0.0
         self.dmp.set_weights(self._weights0)
         if self.rls is not None:
             from exo_codmp.dmp import FullRLS
@@ -294,10 +402,52 @@ class CoDMPReference:
             self.rls = FullRLS(self.dmp.centers, self.dmp.h, self.dmp.r,
                                weights=self._weights0, memory_cycles=self.memory_cycles)
 
+    def _curvature_shape(self, n_bins: int) -> list[float]:
+        """``d2y/dphi2`` of the model's own cycle at the ILC's bin centres, unit RMS."""
+        per = self.model_period_s
+        n = 2000
+        y = self.dmp.rollout(np.arange(3 * n) * (per / n))[-n:]  # the settled 3rd cycle
+        centres = (np.arange(n_bins) + 0.5) * (TWO_PI / n_bins)
+        yb = np.interp(centres, np.arange(n) * (TWO_PI / n), y, period=TWO_PI)
+        d2 = (np.roll(yb, -1) - 2.0 * yb + np.roll(yb, 1)) / (TWO_PI / n_bins) ** 2
+        rms = float(np.sqrt(np.mean(d2 * d2)))
+        if not (math.isfinite(rms) and rms > 0.0):
+            raise InputError("the model's knee curve has no curvature to scale",
+                             key="reference.ilc_cadence_scaled")
+        return [float(v) for v in d2 / rms]
+
+    def _cadence_update(self, weight: float) -> None:
+        """Eq. 16 for the cadence-scaled channel: the part of the cycle's error along
+        ``s y''(phi)`` (``s = (omega_stride / omega_model)^p``) is taken out of the ILC
+        table's update and learned by the channel's coefficient (same Q, L, weight)."""
+        ilc = self.ilc
+        e = ilc.cycle_error()
+        st = self.gait._strides
+        if e is None or not st:
+            return
+        v = (self.model_period_s / st[-1]) ** self.ilc_cadence_power * np.array(self._shape)
+        proj = float(e @ v / (v @ v))
+        ilc.remove_from_cycle(proj * v)
+        new = ilc.Q * (self.cadence_coef + ilc.L * proj)
+        if ilc.bound is not None:
+            new = min(ilc.bound, max(-ilc.bound, new))
+        self.cadence_coef += weight * (new - self.cadence_coef)
+
+    def _ilc_weight(self) -> float:
+        """Weight of the cycle just ended in the ILC update: 1 at a steady cadence, less when
+        its stride differs from the one before by more than ``ilc_transient_change``."""
+        rel0 = self.ilc_transient_change
+        st = self.gait._strides
+        if rel0 is None or len(st) < 2:
+            return 1.0
+        r = (st[-1] / st[-2] - 1.0) / rel0
+        w = 1.0 / (1.0 + r * r)
+        self.ilc_weight_last = w
+        return w
+
     def _set_period(self, period_s: float) -> None:
         if period_s != self.dmp.period_s:
-            self.dmp.period_s = float(period_s)
-            self.dmp.set_weights(self.dmp.weights)  # refreshes the step caches (tau)
+            self.dmp.period_s = float(period_s)  # tau = T / 2 pi (Eq. 6); caches follow
 
     def _force_error(self, t_s: float, tau_nm: float) -> float:
         """e = -F (N), F = sign * tau / lever arm, spike-gated and bounded (Eq. 17)."""
@@ -317,29 +467,79 @@ class CoDMPReference:
 
     def update(self, t_s: float, dt_s: float, measurements: Measurements) -> Reference:
         """One tick (module docstring): gait phase, coupling, DMP step, derivatives."""
-        if not dt_s > 0.0 or not math.isfinite(dt_s):
+        if not dt_s > 0.0 or dt_s == math.inf:
             return INVALID_REFERENCE
         dmp = self.dmp
         ilc = self.ilc
-        gphase, strike = self.gait.update(t_s, measurements.heel_force_n)
+        gait = self.gait
+        gphase, strike = gait.update(t_s, measurements.heel_force_n)
+        thigh = self.thigh
         if strike:
-            ilc.end_cycle()  # Eq. 16 at the end of every gait cycle
+            w_ilc = self._ilc_weight()
+            if self.ilc_cadence_scaled:
+                self._cadence_update(w_ilc)
+            ilc.end_cycle(w_ilc)  # Eq. 16 at the end of every gait cycle
             self.cycles += 1
             if self.rls is not None and self.cycles >= 2:
                 dmp.set_weights(self.rls.weights)
-            self._set_period(self.gait.period_s)
+            if thigh is not None:
+                thigh.heel_strike(gait.last_strike_s, gait.period_s)
+            if not self._thigh_on:
+                self._set_period(gait.period_s)
+        # the within-stride phase of the thigh IMU, when it is learned and agrees with the
+        # heel-strike phase; else the heel-strike phase (module docstring)
+        on = False
+        if thigh is not None:
+            hph = thigh.update(t_s, dt_s, measurements.hip_rad)
+            if hph == hph:
+                dev = hph - gphase
+                if dev > math.pi:
+                    dev -= TWO_PI
+                elif dev < -math.pi:
+                    dev += TWO_PI
+                on = abs(dev) <= self._max_dev_rad
+        if on:
+            target = hph
+            gain = self.thigh_phase_gain
+            self.thigh_ticks += 1
+            w = thigh.omega_rad_s  # type: ignore[union-attr]
+            if abs(w * dmp.tau - 1.0) > 1e-3:  # tau = 1 / omega (Eq. 6)
+                dmp.period_s = TWO_PI / w
+        else:
+            target = gphase
+            gain = self.phase_gain if gait.strikes > 0 else 0.0
+            if self._thigh_on:
+                self._set_period(gait.period_s)
+        self._thigh_on = on
         e = self._force_error(t_s, measurements.interaction_torque_nm)
         ph = dmp.phase
-        C = self.coupling_sign * ilc.coupling(ph, e)  # Eq. 15
+        C = ilc.coupling(ph, e)  # Eq. 15
+        if self.ilc_cadence_scaled:  # + the cadence-scaled channel, read like F_c
+            sh = self._shape
+            nb = len(sh)
+            xb = ph * self._shape_per_rad - 0.5
+            j0 = math.floor(xb)
+            a = xb - j0
+            j0 %= nb
+            C += (self.cadence_coef * (dmp.tau * self._w_model) ** -self.ilc_cadence_power
+                  * ((1.0 - a) * sh[j0] + a * sh[j0 + 1 if j0 + 1 < nb else 0]))
+        C *= self.coupling_sign
         ilc.record(ph, e)
         C_dot = (C - self._C_prev) / dt_s
         self._C_prev = C
         self.last_C = C
         y = dmp.step(dt_s, C, C_dot, self.c1, self.c2)
-        # Phase lock to the heel-strike phase (only once strikes have been seen).
-        if self.gait.strikes > 0 and self.phase_gain > 0.0:
-            err = _wrap_pi(gphase - dmp.phase)
-            ph_new = dmp.phase + min(1.0, self.phase_gain * dt_s) * err
+        # phase lock of the DMP to the gait phase (first order, gain 1/s)
+        if gain > 0.0:
+            err = target - dmp.phase
+            if err > math.pi:
+                err -= TWO_PI
+            elif err < -math.pi:
+                err += TWO_PI
+            k = gain * dt_s
+            corr = (k if k < 1.0 else 1.0) * err
+            back = -dt_s / dmp.tau  # the step's own advance: the lock may stop, never reverse
+            ph_new = dmp.phase + (corr if corr > back else back)
             if ph_new >= TWO_PI:
                 ph_new -= TWO_PI
             elif ph_new < 0.0:
@@ -347,11 +547,11 @@ class CoDMPReference:
             dmp.phase = ph_new
         tau = dmp.tau
         yd = (dmp.z + self.c1 * C) / tau  # Eq. 11: tau y' = z + c1 C   (deg/s)
-        ydd = 0.0 if math.isnan(self._yd_prev) else (yd - self._yd_prev) / dt_s
+        ydd = 0.0 if self._yd_prev != self._yd_prev else (yd - self._yd_prev) / dt_s
         self._yd_prev = yd
         if self.rls is not None:
             self._regress(dt_s, measurements)
-        if not math.isfinite(y + yd + ydd):
+        if not (y + yd + ydd) - (y + yd + ydd) == 0.0:  # not finite
             return INVALID_REFERENCE
         return Reference(y * _DEG, yd * _DEG, ydd * _DEG, dmp.phase, True, strike)
 
@@ -389,6 +589,13 @@ class CoDMPReference:
             "lever_arm_m": self.lever_arm_m,
             "online_regression": self.rls is not None,
             "ilc_feedforward_max_abs": float(abs(self.ilc.feedforward).max()),
+            "ilc_transient_change": self.ilc_transient_change,
+            "ilc_cadence_scaled": self.ilc_cadence_scaled,
+            "ilc_cadence_coef": self.cadence_coef,
+            "thigh_phase": self.thigh is not None,
+            "thigh_phase_ready": bool(self.thigh is not None and self.thigh.ready),
+            "thigh_phase_ticks": self.thigh_ticks,
+            "thigh_strides_learned": 0 if self.thigh is None else self.thigh.strides_learned,
         }
 
 

@@ -1,8 +1,10 @@
-"""Adaptation to a cadence change: the stride estimate, the recovery metric, a short bench run."""
+"""Adaptation to a cadence change: the stride estimate, the recovery metric, bench runs (a short
+one, and the 60 s acceptance scenario: recovery within 5 cycles)."""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from types import SimpleNamespace
 
@@ -116,7 +118,7 @@ def _short_cadence_change() -> Scenario:
 
 @pytest.mark.slow
 def test_short_lockstep_cadence_change_the_reference_follows_the_walker() -> None:
-    run = run_bench(_short_cadence_change())
+    run = run_bench(_short_cadence_change(), bus="lockstep")
     s, a = run.summary, run.arrays
     assert s["torque_limit_violations"] == 0 and s["final_state"] == "active"
     # the walker's true strides (bench truth), and the controller's estimate at the end
@@ -125,11 +127,38 @@ def test_short_lockstep_cadence_change_the_reference_follows_the_walker() -> Non
     strides = np.diff(starts)
     assert strides[0] == pytest.approx(1 / 0.9, rel=0.01)  # before the change
     assert strides[-1] < strides[0] / 1.15  # the walker sped up by (nearly) 20 %
-    est = s["reference"]["period_s"]
-    assert s["reference"]["stride_window"] == 2
-    assert est == pytest.approx(0.5 * (strides[-1] + strides[-2]), rel=0.01)
-    # the torque peaks after the change and is coming down by the end of the run
-    per = s["interaction_torque_rms_per_cycle_nm"]
-    peak = max(per[6:])
-    assert peak > 2.0 * min(per[3:6])
-    assert per[-1] < 0.6 * peak
+    ref = s["reference"]
+    assert ref["stride_window"] == 2
+    assert ref["period_s"] == pytest.approx(0.5 * (strides[-1] + strides[-2]), rel=0.01)
+    # the thigh-IMU phase was learned before the change (5 strides) and drove the DMP after it
+    assert ref["thigh_phase_ready"] and ref["thigh_strides_learned"] >= 8
+    assert ref["thigh_phase_ticks"] > 9000
+    # the DMP phase stays with the walker's phase through the change: no stride-long lag
+    k = a["time_s"] > 6.0
+    n = min(len(a["time_s"]), len(a["truth_gait_cycles"]))
+    err = _phase_lag_pct(a, n)[k[:n]]
+    assert np.nanmax(np.abs(err)) < 2.0
+
+
+def _phase_lag_pct(a: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """The controller's phase minus the walker's (interpolated between its true heel
+    strikes), % of a cycle."""
+    t = a["truth_t_s"][:n]
+    cyc = a["truth_gait_cycles"][:n]
+    hs = np.nonzero(np.diff(cyc) > 0)[0] + 1
+    walker = np.full(n, np.nan)
+    for k0, k1 in itertools.pairwise(hs):
+        walker[k0:k1] = 2 * math.pi * (t[k0:k1] - t[k0]) / (t[k1] - t[k0])
+    d = (a["phase_rad"][:n] - walker + math.pi) % (2 * math.pi) - math.pi
+    return np.asarray(100.0 * d / (2 * math.pi))
+
+
+@pytest.mark.slow
+def test_cadence_change_recovers_within_five_cycles() -> None:
+    # issue 7's acceptance target, on the scenario itself (60 s, seed 2, lockstep)
+    s = run_bench(load_scenario("cadence-change"), bus="lockstep").summary
+    assert s["torque_limit_violations"] == 0 and s["final_state"] == "active"
+    assert s["interaction_recovery_cycles"] is not None
+    assert s["interaction_recovery_cycles"] <= 5
+    assert s["tracking_rmse_deg"] < 2.0
+    assert s["reference"]["thigh_phase_ready"]
