@@ -1,22 +1,27 @@
 """Deadline misses of the runtime loop against a bare Python loop, measured in the same run.
 
-This machine is a shared 2-vCPU VM: even a bare loop that waits as well as Python can (sleep,
-then spin the last 200 µs; GC frozen; SCHED_FIFO and mlockall when permitted) misses some of
-its 1 kHz periods because the hypervisor preempts it. So we run, alternately in segments (so
-both see the same background noise):
+This machine is a shared 2-vCPU VM: even a bare loop that waits as well as Python can (sleep
+in 50 µs chunks, then spin the last 200 µs -- the wait ``MonotonicClock`` uses; GC frozen;
+SCHED_FIFO and mlockall when permitted) misses some of its 1 kHz periods because the
+hypervisor preempts it. So we run:
 
 - ``loop_bare``: a plain ``for`` loop doing ~100 µs of numpy work per period;
 - ``loop_runtime_synthetic``: :class:`exo_codmp.runtime.loop.FixedRateLoop` (realtime=True)
-  doing the same work (the real controller's tick, alone in its process, is measured by
-  ``benchmarks/realtime_udp.py``: controller and bench as two processes over udp_multicast);
+  doing the same work, alternating with ``loop_bare`` in segments (both see the same noise);
+- ``loop_runtime_udp`` (unless ``--no-udp``): the REAL controller tick, controller and bench as
+  two processes over udp_multicast in a private network namespace (``exo-codmp bench nominal
+  --bus udp_multicast --json``, one continuous run of ``--duration`` s), with a bare loop of
+  ``--duration`` / 2 s just before and just after it (``loop_bare_around_udp``);
 
-and report each one's tick latency (release to completion) median/p99/max, its miss rate and
-the ratio ours / bare (goal <= 1.5).
+and report each one's tick latency (release to completion) median/p99/max, its miss rate, its
+stalls (ticks > 10 ms late or long: VM preemptions) and the miss-rate ratio ours / bare (goal
+<= 1.5).
 
-    python3 benchmarks/loop.py [--duration 30] [--segment 5] [--rate 1000]
+    python3 benchmarks/loop.py [--duration 30] [--segment 5] [--rate 1000] [--no-udp]
 
 Prints a table, then one JSON object per line (``name``, ``median_us``, ``p99_us``,
-``max_us``, ``miss_rate``, ``misses``, ``periods``; and ``loop_ratio`` with ``ratio``).
+``max_us``, ``miss_rate``, ``misses``, ``periods``, ``stalls_over_10ms``; and
+``loop_ratio`` / ``loop_ratio_udp`` with ``ratio``).
 """
 
 from __future__ import annotations
@@ -25,9 +30,11 @@ import argparse
 import gc
 import json
 import math
+import subprocess
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -70,18 +77,21 @@ def make_work(target_us: float = 100.0) -> tuple[Callable[[], None], float]:
 
 
 def bare_segment(work: Callable[[], None], stats: TickStats, n: int, rate_hz: float) -> None:
-    """The reference: the simplest loop with the best wait (sleep, then spin 200 µs)."""
+    """The reference: the simplest loop with the best wait we know (sleep in 50 µs chunks,
+    then spin the last 200 µs: what ``MonotonicClock`` does, written out inline)."""
     period = 1.0 / rate_hz
     spin = 200e-6
+    chunk = 50e-6
     perf = time.perf_counter
     sleep = time.sleep
     t0 = perf() + period
     k = 0
     while k < n:
         release = t0 + k * period
-        remaining = release - perf()
-        if remaining > spin:
-            sleep(remaining - spin)
+        remaining = release - spin - perf()
+        while remaining > 0.0:
+            sleep(chunk if remaining > chunk else remaining)
+            remaining = release - spin - perf()
         while perf() < release:
             pass
         wake = perf()
@@ -94,6 +104,39 @@ def bare_segment(work: Callable[[], None], stats: TickStats, n: int, rate_hz: fl
             n_skip = min(int(behind / period), n - k)
             stats.record_skipped(n_skip)
             k += n_skip
+
+
+def stalls_over(stats: TickStats, limit_s: float = 10e-3) -> int:
+    """Ticks whose latency exceeded ``limit_s`` (VM preemptions, on this machine)."""
+    m = min(stats.ticks, stats.capacity)
+    return int(np.count_nonzero(stats.latency_s[:m] > limit_s))
+
+
+def bare_run(work: Callable[[], None], seconds: float, rate_hz: float) -> TickStats:
+    n = max(1, int(seconds * rate_hz))
+    stats = TickStats(1.0 / rate_hz, n)
+    with realtime_priority(), gc_frozen():
+        bare_segment(work, stats, n, rate_hz)
+    return stats
+
+
+def udp_run(duration_s: float) -> dict[str, Any] | None:
+    """The real two-process run (``exo-codmp bench nominal --bus udp_multicast --json``)."""
+    from sim_bench.netns import netns_available
+
+    ok, why = netns_available()
+    if not ok:
+        print(f"udp run skipped: no private network namespace ({why})")
+        return None
+    cmd = [sys.executable, "-m", "exo_codmp", "bench", "nominal", "--bus", "udp_multicast",
+           "--duration", str(duration_s), "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=duration_s * 4 + 60,
+                          check=False)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if proc.returncode not in (0, 1) or not lines:
+        print(f"udp run failed: {proc.stderr[-2000:]}", file=sys.stderr)
+        return None
+    return dict(json.loads(lines[-1]))
 
 
 class _Accumulate:
@@ -109,11 +152,33 @@ class _Accumulate:
         self.total.record_skipped(part.skipped)
 
 
+def _row(name: str, stats: TickStats) -> dict[str, Any]:
+    s = stats.summary()
+    lat = s["tick_latency_us"]
+    return {
+        "name": name,
+        "median_us": round(lat["median"], 2),
+        "p99_us": round(lat["p99"], 2),
+        "max_us": round(lat["max"], 2),
+        "compute_median_us": round(s["compute_us"]["median"], 2),
+        "miss_rate": s["miss_rate"],
+        "misses": s["deadline_misses"],
+        "periods": s["periods"],
+        "stalls_over_10ms": stalls_over(stats),
+    }
+
+
+def _ratio(ours: float, bare: float) -> float:
+    return (ours / bare) if bare > 0 else (0.0 if ours == 0 else math.inf)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=30.0, help="seconds per loop (default 30)")
     p.add_argument("--segment", type=float, default=5.0, help="alternation segment (s)")
     p.add_argument("--rate", type=float, default=1000.0, help="loop rate (Hz)")
+    p.add_argument("--no-udp", action="store_true",
+                   help="skip the real controller over udp_multicast (two processes)")
     args = p.parse_args(argv)
     if not (args.duration > 0 and args.segment > 0 and args.rate > 0):
         p.error("--duration, --segment and --rate must be > 0")
@@ -148,22 +213,32 @@ def main(argv: list[str] | None = None) -> int:
         if res.stop_reason.startswith("signal"):
             break
 
-    rows = []
-    for name, acc in (("loop_bare", bare), (f"loop_runtime_{tick_name}", ours)):
-        s = acc.total.summary()
-        lat = s["tick_latency_us"]
-        rows.append({
-            "name": name,
-            "median_us": round(lat["median"], 2),
-            "p99_us": round(lat["p99"], 2),
-            "max_us": round(lat["max"], 2),
-            "compute_median_us": round(s["compute_us"]["median"], 2),
-            "miss_rate": s["miss_rate"],
-            "misses": s["deadline_misses"],
-            "periods": s["periods"],
-        })
+    rows = [_row("loop_bare", bare.total), _row(f"loop_runtime_{tick_name}", ours.total)]
     b, o = rows[0]["miss_rate"], rows[1]["miss_rate"]
-    ratio = (o / b) if b > 0 else (0.0 if o == 0 else math.inf)
+    ratio = _ratio(o, b)
+
+    udp_rows: list[dict[str, Any]] = []
+    udp_summary: dict[str, Any] | None = None
+    if not args.no_udp:
+        around = _Accumulate(period, n_total + 2)
+        around.add(bare_run(work, args.duration / 2, args.rate))
+        udp_summary = udp_run(args.duration)
+        around.add(bare_run(work, args.duration / 2, args.rate))
+        udp_rows.append(_row("loop_bare_around_udp", around.total))
+        if udp_summary is not None:
+            lat = udp_summary["tick_latency_us"]
+            mb = udp_summary.get("miss_breakdown", {})
+            udp_rows.append({
+                "name": "loop_runtime_udp",
+                "median_us": lat["median"], "p99_us": lat["p99"], "max_us": lat["max"],
+                "compute_median_us": udp_summary.get("compute_us", {}).get("median"),
+                "miss_rate": udp_summary["miss_rate"],
+                "misses": udp_summary["deadline_misses"],
+                "periods": udp_summary["ticks"] + mb.get("skipped_periods", 0),
+                "stalls_over_10ms": mb.get("stalls", {}).get("count"),
+                "faults_detected": [f["reason"] for f in udp_summary["faults_detected"]],
+                "miss_breakdown": mb,
+            })
 
     print(f"loop benchmark: {args.rate:g} Hz, {args.duration:g} s per loop in "
           f"{args.segment:g} s alternating segments, synthetic work {work_us:.0f} µs median")
@@ -172,16 +247,29 @@ def main(argv: list[str] | None = None) -> int:
               f"mlockall={rt_report.mlockall}, gc frozen={rt_report.gc_frozen}"
               + (f", notes: {'; '.join(rt_report.notes)}" if rt_report.notes else ""))
     print(f"{'loop':<28}{'median µs':>11}{'p99 µs':>10}{'max µs':>10}{'misses':>8}"
-          f"{'periods':>9}{'miss %':>9}")
-    for r in rows:
+          f"{'periods':>9}{'miss %':>9}{'stalls':>8}")
+    for r in rows + udp_rows:
         print(f"{r['name']:<28}{r['median_us']:>11.1f}{r['p99_us']:>10.1f}{r['max_us']:>10.1f}"
-              f"{r['misses']:>8d}{r['periods']:>9d}{100 * r['miss_rate']:>9.3f}")
-    print(f"miss-rate ratio ours/bare: {ratio:.2f} (goal <= 1.5)")
-    for r in rows:
+              f"{r['misses']:>8d}{r['periods']:>9d}{100 * r['miss_rate']:>9.3f}"
+              f"{r['stalls_over_10ms']!s:>8}")
+    print(f"miss-rate ratio ours/bare, synthetic tick: {ratio:.2f} (goal <= 1.5)")
+    udp_ratio = None
+    if len(udp_rows) == 2:
+        udp_ratio = _ratio(udp_rows[1]["miss_rate"], udp_rows[0]["miss_rate"])
+        print(f"miss-rate ratio ours/bare, real controller over udp_multicast (bare loop "
+              f"{args.duration / 2:g} s before + after): {udp_ratio:.2f} (goal <= 1.5); faults "
+              f"{udp_rows[1]['faults_detected']}")
+    for r in rows + udp_rows:
         print(json.dumps(r))
     print(json.dumps({"name": "loop_ratio", "median_us": rows[1]["median_us"],
                       "p99_us": rows[1]["p99_us"], "ratio": ratio if math.isfinite(ratio)
                       else None, "miss_rate": o, "bare_miss_rate": b}))
+    if udp_ratio is not None:
+        print(json.dumps({"name": "loop_ratio_udp", "median_us": udp_rows[1]["median_us"],
+                          "p99_us": udp_rows[1]["p99_us"],
+                          "ratio": udp_ratio if math.isfinite(udp_ratio) else None,
+                          "miss_rate": udp_rows[1]["miss_rate"],
+                          "bare_miss_rate": udp_rows[0]["miss_rate"]}))
     return 0
 
 

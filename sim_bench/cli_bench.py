@@ -54,8 +54,16 @@ BENCH_GAINS = {"kp": 3000.0, "kd": 110.0}
 #: ILC gains for the exoskeleton (Eqs. 15-16), measured on the 60 s scenarios (docs/runtime.md):
 #: the dyad's (Q 0.9, L 0.1, c 0.1) leave the interaction torque at 52 % of its start
 #: (nominal, last 5 / first 5 cycles); Q 0.95, L 0.2: 21 %, but 16 cycles to recover from
-#: the +20 % cadence change; Q 0.95, L 0.5, c 0.3: about 10 % and 10 cycles.
-BENCH_ILC = {"ilc_Q": 0.95, "ilc_L": 0.5, "ilc_c": 0.3}
+#: the +20 % cadence change; Q 0.95, L 0.5, c 0.3: about 10 % and 10 cycles (L 0.8 diverges).
+#: ``ilc_transient_change`` 0.015 de-weights the ILC update of a stride that differs from the
+#: one before by more than ~1.5 % (the transient of a cadence change does not repeat) and
+#: ``ilc_cadence_scaled`` learns the part of the coupling along the knee curve's curvature
+#: scaled with the cadence: with the thigh-IMU phase (on by default) the +20 % cadence change
+#: recovers in 3 cycles instead of 7 (seeds 2-6; without the cadence-scaled channel 3, 3, 3,
+#: 8, 8, a later cycle just over 1.2x). On a wearer whose strides vary by more than ~1.5 % from
+#: one to the next, raise ``ilc_transient_change`` (docs/runtime.md).
+BENCH_ILC = {"ilc_Q": 0.95, "ilc_L": 0.5, "ilc_c": 0.3, "ilc_transient_change": 0.015,
+             "ilc_cadence_scaled": True}
 
 
 # ---------------------------------------------------------------------------------- model
@@ -547,6 +555,63 @@ def _bench_process_main(argv: list[str]) -> int:
     return 0
 
 
+#: A tick whose latency exceeds this is counted as a stall (a VM preemption on this machine).
+STALL_S = 10e-3
+#: Ticks after a stall whose misses are attributed to it (the loop catching up).
+STALL_SHADOW_TICKS = 100
+
+
+def miss_breakdown(stats: Any, safety_state: np.ndarray) -> dict[str, Any]:
+    """Where a real-time run's deadline misses fell. Nothing is redefined: the run's
+    ``deadline_misses`` stays the total; this says how it splits.
+
+    Parameters
+    ----------
+    stats:
+        The loop's :class:`~exo_codmp.runtime.loop.TickStats` (per-tick buffers, ticks in order).
+    safety_state:
+        The recorder's ``safety_state`` column (codes 0-4), one row per tick from tick 0.
+
+    Returns
+    -------
+    dict
+        ``by_state`` (ticks, misses, p99 latency in µs per safety state), ``skipped_periods``
+        (releases not served, each a miss, not attributed to a state), ``stalls`` (ticks with
+        latency > :data:`STALL_S`, their count and largest latency in ms),
+        ``misses_in_stall_shadow`` (misses of stall ticks and of the
+        :data:`STALL_SHADOW_TICKS` ticks after each),
+        ``misses_outside_stalls``, and before/after the first FAULT tick.
+    """
+    names = {0: "disabled", 1: "enabling", 2: "active", 3: "safe_stop", 4: "fault"}
+    n = min(int(stats.ticks), int(stats.capacity), int(safety_state.size))
+    lat = np.asarray(stats.latency_s[:n])
+    st = np.asarray(safety_state[:n]).astype(int)
+    miss = lat > stats.period_s
+    by_state: dict[str, Any] = {}
+    for code in np.unique(st):
+        m = st == code
+        by_state[names.get(int(code), str(code))] = {
+            "ticks": int(m.sum()), "misses": int(miss[m].sum()),
+            "p99_us": round(float(np.percentile(lat[m], 99.0)) * 1e6, 1)}
+    stall_idx = np.nonzero(lat > STALL_S)[0]
+    shadow = np.zeros(n, dtype=bool)
+    for i in stall_idx:
+        shadow[i:i + 1 + STALL_SHADOW_TICKS] = True
+    faulted = np.nonzero(st == 4)[0]
+    first = int(faulted[0]) if faulted.size else n
+    return {
+        "by_state": by_state,
+        "skipped_periods": int(stats.skipped),
+        "stalls": {"count": int(stall_idx.size),
+                   "max_ms": round(float(lat[stall_idx].max()) * 1e3, 2) if stall_idx.size
+                   else None},
+        "misses_in_stall_shadow": int(miss[shadow].sum()),
+        "misses_outside_stalls": int(miss[~shadow].sum()),
+        "before_first_fault": {"ticks": first, "misses": int(miss[:first].sum())},
+        "after_first_fault": {"ticks": n - first, "misses": int(miss[first:].sum())},
+    }
+
+
 def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: str, *,
                     model_path: Path | None, can_log: str | None,
                     threaded: bool = False) -> BenchRun:
@@ -582,8 +647,11 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
                 ctl.use_reader_thread(clock.now)
             period = scenario.dt_s
             n = round(scenario.duration_s / period)
+            # receive and decode the frames of the period while waiting for the release (in
+            # the spin window), not inside the next tick: CanNode.prefetch (docs/runtime.md)
             loop = FixedRateLoop(ctl.tick, rate_hz=1.0 / period, clock=clock, realtime=True,
-                                 capacity=n + 8)
+                                 capacity=n + 8,
+                                 idle=None if threaded else ctl.node.prefetch)
             stop_info: dict[str, Any] = {}
 
             def on_stop(reason: str) -> None:
@@ -644,6 +712,10 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
                         "exit_motor_mode_acknowledged": stop_info.get("exit_acknowledged")},
             "realtime": res.realtime.to_dict(),
             "reference": s["reference"],
+            "lateness_us": {k: round(v, 2) for k, v in stats["lateness_us"].items()},
+            "compute_us": {k: round(v, 2) for k, v in stats["compute_us"].items()},
+            "miss_breakdown": miss_breakdown(loop.stats, cols["safety_state"]),
+            "receive": "prefetch in the spin window" if not threaded else "reader thread",
         }
         summary.update(_safe_stop(cols, ctl, np.zeros(0)))
         summary["checks"] = {}

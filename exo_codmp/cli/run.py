@@ -141,8 +141,11 @@ def run(args: argparse.Namespace) -> int:
                                            abort=lambda: loop.signals_received > 1))
         stop_info["reason"] = reason
 
+    # receive and decode the frames that arrive while the loop waits, so the tick's own poll
+    # finds little left to do (docs/runtime.md, "Real time over udp_multicast")
+    idle = None if ctl.threaded else ctl.node.prefetch
     loop = FixedRateLoop(tick, rate_hz=cfg.rate_hz, clock=clock, on_stop=on_stop,
-                         realtime=cfg.realtime)
+                         realtime=cfg.realtime, idle=idle)
     old = None
     if hasattr(signal, "SIGUSR1"):
         old = signal.signal(signal.SIGUSR1, lambda s, f: reset_requested.set())

@@ -10,6 +10,14 @@ by arbitration id to the drivers registered on it. Two modes:
   exception there is caught, counted, queued as an event and re-raised in the caller's
   thread by ``check()`` -- reception continues (it never dies silently).
 
+On python-can's ``udp_multicast`` bus, ``poll`` and ``send`` take a direct path to the bus's
+socket (one non-blocking ``recv``/``sendto`` system call per frame and python-can's own
+msgpack wire format, instead of ``select`` + ``recvmsg`` and python-can's per-call
+bookkeeping): the same frames, the same checks (``can.Message(check=True)``), the same
+errors, about a third less per poll (docs/runtime.md, "Real time over udp_multicast"). The
+kernel receive timestamp is not read: frames are stamped with ``now_s``, as on every other
+bus. :meth:`CanNode.prefetch` is ``poll`` for the idle part of a control period.
+
 Send failures (``can.CanOperationError``: full TX queue / ENOBUFS, bus down) are counted and
 raised as :class:`BusError` in the caller's thread (``send_errors="raise"``, default), or
 returned as ``False`` with a queued ``TX_FAILED`` event (``send_errors="count"``). Error
@@ -21,6 +29,7 @@ from __future__ import annotations
 
 import errno
 import os
+import socket
 import threading
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -117,6 +126,66 @@ def open_udp_multicast_bus(channel: str | None = None, **kwargs: Any) -> can.Bus
     return open_bus(interface="udp_multicast", channel=channel, **kwargs)
 
 
+class _UdpFastPath:
+    """Direct access to a python-can ``UdpMulticastBus`` socket (see the module docstring).
+
+    Built only for the exact class (a subclass may override ``recv``/``send``) with the
+    private attributes this python-can version has; otherwise :func:`_udp_fast_path`
+    returns None and the node uses ``bus.recv``/``bus.send`` as for any bus.
+    """
+
+    __slots__ = ("dest", "fd", "max_buffer", "packer", "sock", "unpackb")
+
+    def __init__(self, sock: socket.socket, dest: Any, max_buffer: int, fd: bool) -> None:
+        import msgpack
+
+        self.sock = sock
+        self.dest = dest
+        self.max_buffer = int(max_buffer)
+        self.fd = fd
+        self.unpackb = msgpack.unpackb
+        self.packer = msgpack.Packer(use_bin_type=True)
+
+    def pack(self, msg: can.Message) -> bytes:
+        """python-can's ``udp_multicast.utils.pack_message``, byte for byte."""
+        return self.packer.pack({
+            "timestamp": msg.timestamp,
+            "arbitration_id": msg.arbitration_id,
+            "is_extended_id": msg.is_extended_id,
+            "is_remote_frame": msg.is_remote_frame,
+            "is_error_frame": msg.is_error_frame,
+            "channel": msg.channel,
+            "dlc": msg.dlc,
+            "data": msg.data,
+            "is_fd": msg.is_fd,
+            "bitrate_switch": msg.bitrate_switch,
+            "error_state_indicator": msg.error_state_indicator,
+        })
+
+
+def _udp_fast_path(bus: can.BusABC) -> _UdpFastPath | None:
+    try:
+        from can.interfaces.udp_multicast import UdpMulticastBus
+    except ImportError:  # pragma: no cover - python-can without the interface
+        return None
+    if type(bus) is not UdpMulticastBus or not hasattr(socket, "MSG_DONTWAIT"):
+        return None
+    mc = getattr(bus, "_multicast", None)
+    sock = getattr(mc, "_socket", None)
+    dest = getattr(mc, "_send_destination", None)
+    max_buffer = getattr(mc, "max_buffer", None)
+    if not isinstance(sock, socket.socket) or dest is None or not isinstance(max_buffer, int):
+        return None
+    try:
+        fd = bus.protocol is can.CanProtocol.CAN_FD
+    except (AttributeError, NotImplementedError):  # pragma: no cover - older python-can
+        return None
+    try:
+        return _UdpFastPath(sock, dest, max_buffer, fd)
+    except ImportError:  # pragma: no cover - msgpack is required by the interface itself
+        return None
+
+
 class FrameHandler(Protocol):
     """What a driver registers on a node."""
 
@@ -196,6 +265,8 @@ class CanNode:
         self._stop = threading.Event()
         self._failure: BaseException | None = None
         self._closed = False
+        self._udp = _udp_fast_path(bus)
+        self._deferred: BusError | None = None  # a prefetch() failure, raised by poll()
 
     # -- registration --------------------------------------------------------------
     def add(self, handler: FrameHandler) -> None:
@@ -246,7 +317,15 @@ class CanNode:
         else:
             msg = frame
         try:
-            self.bus.send(msg, timeout=0)
+            udp = self._udp
+            if udp is None:
+                self.bus.send(msg, timeout=0)
+            else:
+                if msg.is_fd and not udp.fd:
+                    raise can.CanOperationError(
+                        "cannot send FD message over bus with CAN FD disabled")
+                # python-can: pack_message + sendto with the socket timeout set to 0
+                udp.sock.sendto(udp.pack(msg), socket.MSG_DONTWAIT, udp.dest)
         except (can.CanError, OSError) as err:
             with self._lock:
                 self.counters.tx_errors += 1
@@ -335,14 +414,24 @@ class CanNode:
         Raises
         ------
         BusError
-            The bus failed to receive (after counting it), or the node runs a reader thread.
+            The bus failed to receive (after counting it), or the node runs a reader thread,
+            or a :meth:`prefetch` since the last poll failed (its error, raised here once).
         """
         if self._thread is not None:
             raise BusError("poll() while the reader thread runs; use check()")
+        deferred = self._deferred
+        if deferred is not None:
+            self._deferred = None
+            raise deferred
+        if self._udp is not None:
+            return self._poll_udp(self._udp, now_s, max_frames)
+        recv = self.bus.recv
+        dispatch = self.dispatch
+        limit = -1 if max_frames is None else max(0, max_frames)
         n = 0
-        while max_frames is None or n < max_frames:
+        while n != limit:
             try:
-                msg = self.bus.recv(timeout=0)
+                msg = recv(timeout=0)
             except (can.CanError, OSError) as err:
                 self.counters.rx_errors += 1
                 self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
@@ -350,6 +439,64 @@ class CanNode:
             if msg is None:
                 break
             n += 1
+            dispatch(msg, now_s)
+        self._check_state(now_s)
+        return n
+
+    def prefetch(self, now_s: float, max_frames: int = 4) -> int:
+        """``poll(now_s, max_frames)`` for the idle part of a control period (the loop's
+        ``idle`` hook, called back to back while it waits).
+
+        Up to ``max_frames`` frames waiting now are received and dispatched, stamped
+        ``now_s``: when they were actually taken off the bus, so the age of the data a driver
+        holds is, if anything, larger than if the next tick's ``poll`` had stamped them. The
+        bound (default 4, one period's traffic of the exoskeleton) keeps one call short so it
+        cannot push the next release late by much; the tick's own ``poll`` drains whatever is
+        left. Never raises: a receive failure is kept and raised by the next :meth:`poll`, in
+        the controller's tick, exactly as if that poll had failed; until then ``prefetch``
+        receives nothing more. A no-op while a reader thread runs or after :meth:`close`.
+        Returns the number of frames taken off the bus.
+        """
+        if self._thread is not None or self._deferred is not None or self._closed:
+            return 0
+        try:
+            return self.poll(now_s, max_frames)
+        except BusError as err:
+            self._deferred = err
+            return 0
+
+    def _poll_udp(self, udp: _UdpFastPath, now_s: float, max_frames: int | None) -> int:
+        """``poll`` on a udp_multicast bus: what ``bus.recv(timeout=0)`` does per frame
+        (unpack python-can's msgpack record, ``can.Message(check=True)``, drop FD frames on a
+        non-FD bus, apply the bus's filters), with one non-blocking ``recv`` system call."""
+        recv = udp.sock.recv
+        size = udp.max_buffer
+        unpackb = udp.unpackb
+        bus = self.bus
+        n = 0
+        while max_frames is None or n < max_frames:
+            try:
+                data = recv(size, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as err:
+                self.counters.rx_errors += 1
+                self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
+                raise BusError(f"receive failed: {err}") from err
+            try:
+                fields = unpackb(data, raw=False)
+                fields["timestamp"] = now_s
+                msg = can.Message(check=True, **fields)
+            except Exception as err:  # python-can: CanOperationError("could not unpack ...")
+                self.counters.rx_errors += 1
+                self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
+                raise BusError(f"receive failed: could not unpack received message: "
+                               f"{err!r}") from err
+            n += 1
+            if msg.is_fd and not udp.fd:
+                continue  # python-can drops it too (counted as taken off the bus)
+            if bus._filters and not bus._matches_filters(msg):
+                continue
             self.dispatch(msg, now_s)
         self._check_state(now_s)
         return n

@@ -7,7 +7,10 @@ Public API
 ----------
 Clocks (``exo_codmp.runtime.clock``)::
 
-    Clock (Protocol: now() -> s, sleep_until(t_s)); MonotonicClock(spin_s=200e-6)
+    Clock (Protocol: now() -> s, sleep_until(t_s))
+    MonotonicClock(spin_s=200e-6, sleep_chunk_s=50e-6)
+        # sleeps in chunks of at most sleep_chunk_s over the last ms, then spins spin_s;
+        # .sleep_until_polling(t_s, poll, guard_s) calls poll(now) in the spin window
     SimulatedClock(t0_s=0.0) (.advance(dt_s)); LockstepClock(step, t0_s=0.0, max_dt_s=None)
         # sleep_until(t) calls step(dt) (e.g. a bench's step) until t: lockstep simulation
     wall_time_s() -> float                       # a stopwatch
@@ -16,7 +19,8 @@ The loop (``exo_codmp.runtime.loop``)::
 
     FixedRateLoop(tick, *, rate_hz=1000.0, clock=None, stopwatch=None, on_stop=None,
                   capacity=None, realtime=False, rt_priority=50, freeze_gc=True,
-                  handle_signals=True)
+                  handle_signals=True, idle=None, idle_guard_s=50e-6)
+        # idle(now_s), e.g. CanNode.prefetch, runs while the loop waits for a release
         .run(duration_s=None, max_ticks=None) -> LoopResult
         .request_stop(reason) ; .stop_requested ; .signals_received ; .stats (TickStats)
         # tick(t_s, dt_s); on_stop(reason) runs once after the last tick (also on a signal

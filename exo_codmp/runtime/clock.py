@@ -30,22 +30,79 @@ class Clock(Protocol):
         ...
 
 
-class MonotonicClock:
-    """The host's monotonic clock; ``sleep_until`` sleeps, then spins the last ``spin_s``."""
+#: Only the last millisecond of a wait is slept in chunks (a 1 kHz loop: all of it).
+_CHUNKED_WINDOW_S = 1e-3
 
-    def __init__(self, spin_s: float = 200e-6) -> None:
+
+class MonotonicClock:
+    """The host's monotonic clock; ``sleep_until`` sleeps in short chunks, then spins.
+
+    Parameters
+    ----------
+    spin_s:
+        The last ``spin_s`` before the deadline are spent spinning (s; default 200 µs).
+    sleep_chunk_s:
+        Longest single ``time.sleep`` (s; default 50 µs; ``None``: one sleep up to the spin
+        window). On a virtual machine a long sleep halts the virtual CPU long enough for the
+        hypervisor to run something else on it, and the next tick runs on cold caches:
+        measured here, a ~70 µs Python workload took 82 µs median / 125-270 µs p99 after one
+        long sleep, 64-69 µs / 98-105 µs after 20-50 µs chunks (docs/runtime.md, "Real time
+        over udp_multicast"). Short sleeps still leave the CPU to other processes (unlike
+        spinning the whole wait) and count nothing against the real-time scheduler's
+        throttling budget. Only the last millisecond of a longer wait is chunked.
+    """
+
+    def __init__(self, spin_s: float = 200e-6, sleep_chunk_s: float | None = 50e-6) -> None:
         if not spin_s >= 0.0:
             raise ValueError("spin_s must be >= 0")
+        if sleep_chunk_s is not None and not 0.0 < sleep_chunk_s < 1.0:
+            raise ValueError("sleep_chunk_s must be in (0, 1) s (or None)")
         self.spin_s = float(spin_s)
+        self.sleep_chunk_s = None if sleep_chunk_s is None else float(sleep_chunk_s)
 
     def now(self) -> float:
         return time.perf_counter()
 
+    def _sleep_to(self, wake: float) -> None:
+        """Sleep (chunked, see the class docstring) until about ``wake``; no spinning."""
+        perf = time.perf_counter
+        sleep = time.sleep
+        remaining = wake - perf()
+        chunk = self.sleep_chunk_s
+        if chunk is None:
+            if remaining > 0.0:
+                sleep(remaining)
+            return
+        if remaining > _CHUNKED_WINDOW_S:  # a long wait: one sleep, chunks at the end
+            sleep(remaining - _CHUNKED_WINDOW_S)
+            remaining = wake - perf()
+        while remaining > 0.0:
+            sleep(chunk if remaining > chunk else remaining)
+            remaining = wake - perf()
+
     def sleep_until(self, t_s: float) -> None:
-        remaining = t_s - time.perf_counter()
-        if remaining > self.spin_s:
-            time.sleep(remaining - self.spin_s)
-        while time.perf_counter() < t_s:
+        self._sleep_to(t_s - self.spin_s)
+        perf = time.perf_counter
+        while perf() < t_s:
+            pass
+
+    def sleep_until_polling(self, t_s: float, poll: Callable[[float], object],
+                            guard_s: float = 50e-6) -> None:
+        """``sleep_until(t_s)``, calling ``poll(now_s)`` in the spin window instead of idling.
+
+        Sleeps (chunked) up to the spin window as :meth:`sleep_until` does, then calls
+        ``poll(now)`` back to back while more than ``guard_s`` is left before ``t_s``, then
+        spins to ``t_s``. A ``poll`` that runs past ``t_s`` makes the caller late (and its
+        lateness shows it): keep ``poll`` short.
+        """
+        self._sleep_to(t_s - self.spin_s)
+        perf = time.perf_counter
+        last = t_s - guard_s
+        t = perf()
+        while t < last:
+            poll(t)
+            t = perf()
+        while perf() < t_s:
             pass
 
 

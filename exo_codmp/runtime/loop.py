@@ -1,10 +1,11 @@
 """The fixed-rate loop: release a tick every period on an injected clock, measure it, stop cleanly.
 
 One tick is released at ``t0 + k * period_s`` (k = 0, 1, ...). The loop waits for the
-release on its :class:`~exo_codmp.runtime.clock.Clock` (a :class:`MonotonicClock` sleeps, then
-spins the last ~200 µs; a :class:`SimulatedClock` jumps, which is how lockstep runs go as fast
-as the computer allows), calls ``tick(t_s, dt_s)``, and records three figures per tick in
-preallocated numpy buffers (no allocation per tick):
+release on its :class:`~exo_codmp.runtime.clock.Clock` (a :class:`MonotonicClock` sleeps in
+short chunks, then spins the last ~200 µs -- optionally calling an ``idle`` function such as
+``CanNode.prefetch`` instead of idling; a :class:`SimulatedClock` jumps, which is how lockstep
+runs go as fast as the computer allows), calls ``tick(t_s, dt_s)``, and records three figures
+per tick in preallocated numpy buffers (no allocation per tick):
 
 - ``lateness``: wake time minus release time, on the loop's clock;
 - ``compute``: the tick's own duration, on the ``stopwatch`` (the wall clock by default, also in
@@ -322,6 +323,16 @@ class FixedRateLoop:
         Collect, freeze and disable the garbage collector during the run (default True).
     handle_signals:
         Install SIGINT/SIGTERM handlers that request a stop (main thread only; restored after).
+    idle:
+        Optional ``idle(now_s)`` called while the loop waits for the next release, e.g. a
+        CAN node's :meth:`~exo_codmp.hw.CanNode.prefetch` so the frames that arrived during
+        the period are received and decoded before the release instead of inside the next
+        tick. With a clock that has ``sleep_until_polling`` (:class:`MonotonicClock`) it is
+        called back to back in the spin window until ``idle_guard_s`` before the release;
+        with any other clock, once before each wait. Its work is not part of a tick's
+        latency, but a call that runs past the release makes the tick late (lateness).
+    idle_guard_s:
+        No ``idle`` call starts later than this before a release (s; default 50 µs).
     """
 
     def __init__(
@@ -337,6 +348,8 @@ class FixedRateLoop:
         rt_priority: int = 50,
         freeze_gc: bool = True,
         handle_signals: bool = True,
+        idle: Callable[[float], object] | None = None,
+        idle_guard_s: float = 50e-6,
     ) -> None:
         if not (math.isfinite(rate_hz) and 0.0 < rate_hz <= 100_000.0):
             raise ValueError(f"rate_hz must be in (0, 100000], got {rate_hz!r}")
@@ -351,6 +364,10 @@ class FixedRateLoop:
         self.rt_priority = int(rt_priority)
         self.freeze_gc = bool(freeze_gc)
         self.handle_signals = bool(handle_signals)
+        if not (math.isfinite(idle_guard_s) and idle_guard_s >= 0.0):
+            raise ValueError(f"idle_guard_s must be a finite number >= 0, got {idle_guard_s!r}")
+        self.idle = idle
+        self.idle_guard_s = float(idle_guard_s)
         self._stop_reason: str | None = None
         self.signals_received = 0
         self.stats = TickStats(self.period_s, capacity or 1)
@@ -469,11 +486,20 @@ class FixedRateLoop:
         tick = self.tick
         stats = self.stats
         period = self.period_s
+        idle = self.idle
+        guard = self.idle_guard_s
+        polling = getattr(clock, "sleep_until_polling", None) if idle is not None else None
         k = 0
         prev_k = -1
         while self._stop_reason is None and (n_bound is None or k < n_bound):
             release = t0 + k * period
-            sleep_until(release)
+            if idle is None:
+                sleep_until(release)
+            elif polling is not None:
+                polling(release, idle, guard)
+            else:
+                idle(now())
+                sleep_until(release)
             t_wake = now()
             lateness = t_wake - release
             if lateness < 0.0:  # a clock that woke early: treat as on time

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 import numpy as np
 import pytest
@@ -228,3 +229,162 @@ def test_monotonic_clock_never_returns_early() -> None:
     t = clock.now() + 2e-3
     clock.sleep_until(t)
     assert clock.now() >= t
+
+
+class _FakeTime:
+    """Stands in for the ``time`` module inside exo_codmp.runtime.clock: no real waiting.
+
+    ``sleep(d)`` advances by ``d`` plus a fixed overshoot; every ``perf_counter()`` read
+    advances by ``read_cost_s`` (so a spin loop terminates).
+    """
+
+    def __init__(self, overshoot_s: float = 5e-6, read_cost_s: float = 1e-6) -> None:
+        self.t = 100.0
+        self.overshoot_s = overshoot_s
+        self.read_cost_s = read_cost_s
+        self.sleeps: list[float] = []
+
+    def perf_counter(self) -> float:
+        self.t += self.read_cost_s
+        return self.t
+
+    def sleep(self, d: float) -> None:
+        assert d > 0.0
+        self.sleeps.append(d)
+        self.t += d + self.overshoot_s
+
+
+@pytest.fixture
+def fake_time(monkeypatch: pytest.MonkeyPatch) -> _FakeTime:
+    import exo_codmp.runtime.clock as clock_mod
+
+    fake = _FakeTime()
+    monkeypatch.setattr(clock_mod, "time", fake)
+    return fake
+
+
+def test_monotonic_clock_sleeps_in_short_chunks_then_spins(fake_time: _FakeTime) -> None:
+    clock = MonotonicClock(spin_s=200e-6, sleep_chunk_s=50e-6)
+    t = fake_time.t + 900e-6
+    clock.sleep_until(t)
+    assert fake_time.t >= t  # never early
+    assert fake_time.t - t < 5e-6  # and the spin ends right at the deadline
+    assert len(fake_time.sleeps) >= 10 and max(fake_time.sleeps) <= 50e-6 + 1e-12
+    # nothing slept inside the spin window
+    assert sum(fake_time.sleeps) <= 700e-6 + 1e-9
+
+
+def test_monotonic_clock_long_wait_sleeps_once_then_chunks(fake_time: _FakeTime) -> None:
+    clock = MonotonicClock(spin_s=200e-6, sleep_chunk_s=50e-6)
+    t = fake_time.t + 0.5
+    clock.sleep_until(t)
+    assert fake_time.t >= t
+    assert fake_time.sleeps[0] > 0.49  # one long sleep up to the last millisecond
+    assert max(fake_time.sleeps[1:]) <= 50e-6 + 1e-12
+    assert 15 <= len(fake_time.sleeps) <= 25
+
+
+def test_monotonic_clock_without_chunks_sleeps_once(fake_time: _FakeTime) -> None:
+    clock = MonotonicClock(spin_s=200e-6, sleep_chunk_s=None)
+    t = fake_time.t + 900e-6
+    clock.sleep_until(t)
+    assert len(fake_time.sleeps) == 1 and fake_time.sleeps[0] == pytest.approx(700e-6, abs=2e-6)
+    assert fake_time.t >= t
+
+
+@pytest.mark.parametrize("kw", [{"spin_s": -1e-6}, {"sleep_chunk_s": 0.0},
+                                {"sleep_chunk_s": -1.0}, {"sleep_chunk_s": float("nan")},
+                                {"sleep_chunk_s": float("inf")}])
+def test_monotonic_clock_bad_arguments_refused(kw: dict[str, float]) -> None:
+    with pytest.raises(ValueError):
+        MonotonicClock(**kw)
+
+
+def test_sleep_until_polling_polls_in_the_spin_window_up_to_the_guard(
+        fake_time: _FakeTime) -> None:
+    clock = MonotonicClock(spin_s=200e-6, sleep_chunk_s=50e-6)
+    t = fake_time.t + 900e-6
+    calls: list[float] = []
+
+    def poll(now_s: float) -> None:
+        calls.append(now_s)
+        fake_time.t += 10e-6  # each poll costs 10 µs
+
+    clock.sleep_until_polling(t, poll, guard_s=50e-6)
+    assert fake_time.t >= t
+    assert calls and all(c < t - 50e-6 for c in calls)  # none started inside the guard
+    assert calls[0] >= t - 200e-6 - 10e-6  # only in the spin window
+    assert 10 <= len(calls) <= 16  # ~150 µs of window / (10 µs + reads)
+
+
+def test_loop_idle_hook_runs_between_ticks_with_a_simulated_clock() -> None:
+    clock = SimulatedClock()
+    ticks: list[float] = []
+    idles: list[float] = []
+    loop = FixedRateLoop(lambda t, dt: ticks.append(t), rate_hz=1000.0, clock=clock,
+                         stopwatch=clock.now, idle=idles.append)
+    res = loop.run(max_ticks=5)
+    assert res.stats["ticks"] == 5 and res.stats["deadline_misses"] == 0
+    # a clock without sleep_until_polling: idle once before each wait, at the current time
+    np.testing.assert_allclose(idles, [0.0, 0.0, 1e-3, 2e-3, 3e-3], atol=1e-12)
+    np.testing.assert_allclose(ticks, np.arange(5) * 1e-3, atol=1e-12)
+
+
+class _PollingClock(SimulatedClock):
+    """A simulated clock with the polling wait: each poll costs ``cost_s`` of clock time."""
+
+    def __init__(self, cost_s: float) -> None:
+        super().__init__()
+        self.cost_s = cost_s
+
+    def sleep_until_polling(self, t_s: float, poll: Any, guard_s: float = 50e-6) -> None:
+        while self.now() < t_s - guard_s:
+            poll(self.now())
+            self.advance(self.cost_s)
+        self.sleep_until(t_s)
+
+
+def test_loop_idle_hook_uses_the_clocks_polling_wait_and_overruns_show_as_lateness() -> None:
+    clock = _PollingClock(cost_s=0.34e-3)
+    idles: list[float] = []
+    loop = FixedRateLoop(lambda t, dt: None, rate_hz=1000.0, clock=clock,
+                         stopwatch=clock.now, idle=idles.append, idle_guard_s=0.2e-3)
+    res = loop.run(max_ticks=3)
+    assert res.stats["ticks"] == 3
+    assert len(idles) >= 6  # several polls per wait
+    # the last poll before a release starts >= 0.2 ms before it but runs 0.34 ms: the wake is
+    # late (by at most 0.14 ms), and the statistics say so
+    assert 0.0 < res.stats["lateness_us"]["max"] <= 140.0 + 1e-6
+
+
+def test_loop_bad_idle_guard_refused() -> None:
+    with pytest.raises(ValueError):
+        FixedRateLoop(lambda t, dt: None, idle_guard_s=-1.0)
+
+
+def test_miss_breakdown_splits_the_total_without_redefining_it() -> None:
+    from sim_bench.cli_bench import STALL_SHADOW_TICKS, miss_breakdown
+
+    period = 1e-3
+    stats = TickStats(period, 1000)
+    lat = np.full(1000, 200e-6)
+    lat[[5, 700]] = 1.5e-3  # two isolated misses
+    lat[300] = 25e-3  # a stall...
+    lat[310:315] = 1.2e-3  # ...and misses in its shadow
+    for v in lat:
+        stats.record(0.0, float(v))
+    stats.record_skipped(24)
+    state = np.full(1000, 2.0)
+    state[:10] = 1.0
+    state[302:] = 4.0  # fault latched right after the stall
+    mb = miss_breakdown(stats, state)
+    assert stats.misses == 2 + 1 + 5 + 24  # the run's total, unchanged
+    assert mb["skipped_periods"] == 24
+    assert mb["by_state"]["enabling"] == {"ticks": 10, "misses": 1,
+                                          "p99_us": pytest.approx(1383.0, abs=0.1)}
+    assert mb["by_state"]["active"]["misses"] == 1 and mb["by_state"]["fault"]["misses"] == 6
+    assert mb["stalls"] == {"count": 1, "max_ms": 25.0}
+    assert 310 - 300 <= STALL_SHADOW_TICKS
+    assert mb["misses_in_stall_shadow"] == 6 and mb["misses_outside_stalls"] == 2
+    assert mb["before_first_fault"] == {"ticks": 302, "misses": 2}
+    assert mb["after_first_fault"] == {"ticks": 698, "misses": 6}
