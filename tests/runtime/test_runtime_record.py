@@ -143,8 +143,16 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
     raw = load_dataset(source).read_trial(1, 1)
     back = load_dataset(target).read_trial(1, 1)
     t = back.columns["time_s"]
-    want = np.interp(t, raw.t_s - raw.t_s[0], raw.columns["knee_p1_deg"])
-    err = np.abs(back.columns["knee_p1_deg"] - want)
-    # real time: the recording's time origin is the first frame's arrival, so a few ms of
-    # transport jitter show up as timing error; the knee moves at most ~6 deg per 10 ms
-    assert np.nanmedian(err) < 0.5 and abs(t[-1] - (raw.t_s[-1] - raw.t_s[0])) < 0.2
+    # real time: the recording's time origin is the first frame's arrival, seen at the
+    # recorder's next 2 ms sample or later on a loaded machine (measured 0-5 ms), and the knee
+    # moves up to ~6 deg per 10 ms: align the origin (a shift of at most 20 ms), then the
+    # samples must match the trial
+    def median_err(shift_s: float) -> float:
+        want = np.interp(t + shift_s, raw.t_s - raw.t_s[0], raw.columns["knee_p1_deg"])
+        return float(np.nanmedian(np.abs(back.columns["knee_p1_deg"] - want)))
+
+    shifts = np.arange(-20, 21) * 1e-3
+    errs = [median_err(s) for s in shifts]
+    best = int(np.argmin(errs))
+    assert abs(shifts[best]) <= 0.0195 and errs[best] < 0.2, (shifts[best], errs[best])
+    assert abs(t[-1] - (raw.t_s[-1] - raw.t_s[0])) < 0.2
