@@ -162,6 +162,12 @@ class Bench:
         #: frames, order, stamps and counters as through its queue; tested). False: always
         #: through the queue.
         self.direct_path = True
+        # step(None): (dt_s, h_s, substeps, substep length) as step computes them, used while
+        # dt_s and h_s keep these values
+        self._default_split: tuple[float, float, int, float] = (math.nan, math.nan, 1, math.nan)
+        if math.isfinite(self.dt_s) and self.dt_s > 0:
+            n = max(1, round(self.dt_s / self.h_s))
+            self._default_split = (self.dt_s, self.h_s, n, self.dt_s / n)
 
     def _check_fault_targets(self) -> None:
         roles = {emu.role: emu for emu in self.sensors}
@@ -467,11 +473,15 @@ class Bench:
         """
         if self._closed:
             raise InputError("the bench is closed", key="bench")
-        dt = self.dt_s if dt_s is None else float(dt_s)
-        if not (math.isfinite(dt) and dt > 0):
-            raise InputError(f"dt_s must be > 0, got {dt_s!r}", key="dt_s")
-        n = max(1, round(dt / self.h_s))
-        h = dt / n
+        split = self._default_split
+        if dt_s is None and split[0] == self.dt_s and split[1] == self.h_s:
+            dt, n, h = self.dt_s, split[2], split[3]  # the scenario's dt_s: computed once
+        else:
+            dt = self.dt_s if dt_s is None else float(dt_s)
+            if not (math.isfinite(dt) and dt > 0):
+                raise InputError(f"dt_s must be > 0, got {dt_s!r}", key="dt_s")
+            n = max(1, round(dt / self.h_s))
+            h = dt / n
         t_start = self.t_s
         link = self.link
         # nothing in the link's way from t_start to the end of the step: frames go straight

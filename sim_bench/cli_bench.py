@@ -164,16 +164,21 @@ class _TruthLog:
 
     def __init__(self, n: int) -> None:
         self.n = 0
-        self.a = np.full((n, len(self.names)), np.nan)
+        self.capacity = n
+        # one tuple per tick (appending costs a tenth of writing an array row); arrays() turns
+        # them into float64 columns, the same values a preallocated float64 row would hold
+        self._rows: list[tuple[float, ...]] = []
+        self._append = self._rows.append
 
     def sample(self, bench: Any) -> None:
-        if self.n >= self.a.shape[0]:
+        if self.n >= self.capacity:
             return
-        self.a[self.n] = bench.truth_core()  # the fields of bench.truth() named in ``names``
+        self._append(bench.truth_core())  # the fields of bench.truth() named in ``names``
         self.n += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: self.a[: self.n, i].copy() for i, k in enumerate(self.names)}
+        a = np.array(self._rows, dtype=np.float64).reshape(len(self._rows), len(self.names))
+        return {k: a[:, i].copy() for i, k in enumerate(self.names)}
 
 
 def run_bench(

@@ -365,4 +365,4 @@ class LegPlant:
         q[0], q[1] = hip[0], knee[0]
         v[0], v[1] = hip[1], knee[1]
         a[0], a[1] = hip[2], knee[2]
-        return float(pin.rnea(self.human_model, self.human_data, q, v, a)[1])
+        return pin.rnea(self.human_model, self.human_data, q, v, a).item(1)  # type: ignore[no-any-return]

@@ -114,11 +114,46 @@ def _message_by_keyword(timestamp: float, arbitration_id: int, is_extended_id: b
                        is_error_frame=is_error_frame, channel=channel, dlc=dlc, data=data)
 
 
+#: The slots ``can.Message.__init__`` sets (python-can 4.x): :func:`_message_direct` sets
+#: every one of them; with another set of slots, ``message`` falls back to the constructor.
+_MESSAGE_SLOTS = {"__weakref__", *_MESSAGE_FIELDS}
+_DIRECT = (_POSITIONAL and set(can.Message.__slots__) == _MESSAGE_SLOTS
+           and can.Message.__mro__ == (can.Message, object))
+_new_object = object.__new__
+
+
+def _message_direct(timestamp: float, arbitration_id: int, is_extended_id: bool,
+                    is_remote_frame: bool, is_error_frame: bool, channel: Any, dlc: int,
+                    data: bytes) -> can.Message:
+    """``can.Message(timestamp, arbitration_id, is_extended_id, is_remote_frame,
+    is_error_frame, channel, dlc, data)``: the same object, every slot set to what
+    ``__init__`` sets (``is_fd``/``bitrate_switch``/``error_state_indicator`` False, ``is_rx``
+    True; tested), without the constructor's call and defaults (about half its cost)."""
+    msg = _new_object(can.Message)
+    msg.timestamp = timestamp
+    msg.arbitration_id = arbitration_id
+    msg.is_extended_id = is_extended_id
+    msg.is_remote_frame = is_remote_frame
+    msg.is_error_frame = is_error_frame
+    msg.channel = channel
+    msg.is_fd = False
+    msg.is_rx = True
+    msg.bitrate_switch = False
+    msg.error_state_indicator = False
+    if data is None or is_remote_frame:  # as __init__ does
+        msg.data = bytearray()
+    else:
+        msg.data = data if isinstance(data, bytearray) else bytearray(data)
+    msg.dlc = len(msg.data) if dlc is None else dlc
+    return msg
+
+
 #: ``message(timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame,
-#: channel, dlc, data)``: ``can.Message`` called by position where python-can's signature
-#: has these leading parameters (half the cost of the keyword call), else by keyword.
+#: channel, dlc, data)``: a ``can.Message`` with exactly the fields the constructor gives it,
+#: built slot by slot where python-can 4.x's slots are known (:func:`_message_direct`), else
+#: ``can.Message`` called by position (half the cost of the keyword call) or by keyword.
 message: Callable[[float, int, bool, bool, bool, Any, int, bytes], can.Message] = (
-    can.Message if _POSITIONAL else _message_by_keyword)
+    _message_direct if _DIRECT else can.Message if _POSITIONAL else _message_by_keyword)
 
 
 class LockstepBus(can.BusABC):
@@ -173,7 +208,21 @@ class LockstepBus(can.BusABC):
             if own and not self.receive_own_messages:
                 continue
             # what VirtualBus delivers (a deep copy, then timestamp, channel and is_rx set)
-            if _POSITIONAL:  # the keyword call costs more; same fields either way
+            if _DIRECT:  # slot by slot costs least; the same fields every way
+                copy = _new_object(Message)
+                copy.timestamp = ts
+                copy.arbitration_id = msg.arbitration_id
+                copy.is_extended_id = msg.is_extended_id
+                copy.is_remote_frame = msg.is_remote_frame
+                copy.is_error_frame = msg.is_error_frame
+                copy.channel = self.channel_id
+                copy.is_fd = msg.is_fd
+                copy.is_rx = not own
+                copy.bitrate_switch = msg.bitrate_switch
+                copy.error_state_indicator = msg.error_state_indicator
+                copy.data = bytearray() if msg.is_remote_frame else bytearray(msg.data)
+                copy.dlc = len(copy.data) if msg.dlc is None else msg.dlc
+            elif _POSITIONAL:  # pragma: no cover - the keyword call costs more
                 copy = Message(ts, msg.arbitration_id, msg.is_extended_id,
                                msg.is_remote_frame, msg.is_error_frame, self.channel_id,
                                msg.dlc, bytearray(msg.data), msg.is_fd, not own,

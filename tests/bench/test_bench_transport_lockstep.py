@@ -195,3 +195,78 @@ def test_fault_free_sensor_path_equals_the_general_path(name: str,
         assert bytes(a.data) == bytes(b.data) and a.timestamp == b.timestamp
         assert (fast.counter, fast.next_due_s, fast.frames) == (
             general.counter, general.next_due_s, general.frames)
+
+
+_SLOTS = [s for s in can.Message.__slots__ if s != "__weakref__"]
+
+
+def _fields(msg: can.Message) -> list[tuple[str, object, type]]:
+    return [(s, getattr(msg, s), type(getattr(msg, s))) for s in _SLOTS]
+
+
+@given(ts=st.floats(allow_nan=False, allow_infinity=False), aid=st.integers(0, 0x1FFFFFFF),
+       ext=st.booleans(), remote=st.booleans(), err=st.booleans(),
+       channel=st.sampled_from([None, "ch", 3]), data=st.binary(max_size=8),
+       as_bytearray=st.booleans(), dlc_none=st.booleans())
+@settings(max_examples=200)
+def test_message_builder_sets_every_slot_as_the_constructor(
+        ts: float, aid: int, ext: bool, remote: bool, err: bool, channel: object, data: bytes,
+        as_bytearray: bool, dlc_none: bool) -> None:
+    """``transports.message`` (slot by slot where python-can's slots are known) gives the
+    object ``can.Message(...)`` gives: every slot equal and of the same type, ``data`` kept
+    when it is a bytearray, copied otherwise."""
+    from sim_bench import transports
+
+    payload: bytes | bytearray = bytearray(data) if as_bytearray else data
+    dlc = None if dlc_none else len(data)
+    args = (ts, aid, ext, remote, err, channel, dlc, payload)
+    want = can.Message(*args)  # type: ignore[arg-type]
+    got = transports.message(*args)  # type: ignore[arg-type]
+    assert type(got) is can.Message and _fields(got) == _fields(want)
+    assert (got.data is payload) == (want.data is payload)
+    assert transports._DIRECT  # python-can 4.x here: the direct builder is the one in use
+
+
+@pytest.mark.parametrize("remote", [False, True])
+def test_lockstep_copy_equals_the_constructor_copy(lchannel: str, remote: bool) -> None:
+    """What :meth:`LockstepBus.send` delivers equals the positional ``can.Message`` copy it
+    replaced (every slot, fresh ``data``), for data, remote, FD and error-state fields."""
+    a, b = LockstepBus(channel=lchannel, preserve_timestamps=True), LockstepBus(channel=lchannel)
+    try:
+        msg = can.Message(timestamp=2.5, arbitration_id=0x123, is_extended_id=True,
+                          is_remote_frame=remote, dlc=3, data=b"" if remote else b"\x01\x02\x03",
+                          is_fd=not remote, bitrate_switch=not remote,
+                          error_state_indicator=not remote)
+        a.send(msg)
+        got = b.recv(timeout=0)
+        assert got is not None
+        want = can.Message(2.5, msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
+                           msg.is_error_frame, a.channel_id, msg.dlc, bytearray(msg.data),
+                           msg.is_fd, True, msg.bitrate_switch, msg.error_state_indicator)
+        assert _fields(got) == _fields(want) and got.data is not msg.data
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_truth_log_columns_and_capacity() -> None:
+    """The bench CLI's truth log: float64 columns in ``names`` order, the capacity kept."""
+    from sim_bench.cli_bench import _TruthLog
+
+    class _Fake:
+        k = 0
+
+        def truth_core(self) -> tuple[float, float, float, float, float, int, float]:
+            self.k += 1
+            return (self.k * 1e-3, 0.1 * self.k, -0.2, 1.0 / 3.0, -5.5, self.k // 2, 7.0)
+
+    log = _TruthLog(3)
+    assert all(v.shape == (0,) and v.dtype == np.float64 for v in log.arrays().values())
+    fake = _Fake()
+    for _ in range(5):
+        log.sample(fake)
+    arr = log.arrays()
+    assert log.n == 3 and list(arr) == list(_TruthLog.names)
+    assert arr["t_s"].tolist() == [1e-3, 2e-3, 3e-3]
+    assert arr["gait_cycles"].dtype == np.float64 and arr["gait_cycles"].tolist() == [0, 1, 1]
+    assert arr["interaction_nm"].tolist() == [1.0 / 3.0] * 3
