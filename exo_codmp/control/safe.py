@@ -111,6 +111,7 @@ class SafeController:
         sc = mon.config
         self._f_a = self._ai_l[0]
         self._f_zeros = [0.0] * self.model.nv
+        self._f_nv = int(tc._qn.shape[0])
         self._f_mi = tuple(self._mi_l)
         # the controller's torque box limit in ACTIVE (its _step with tau_limit = tau_max)
         lim = tc._tau_max_l[0]
@@ -235,7 +236,7 @@ class SafeController:
         if mon._state is not _ACTIVE:
             return None
         tc = self.controller
-        nv = tc._qn.shape[0]
+        nv = self._f_nv
         if qms is None:
             qms = self._f_zeros
         if not (len(q) == nv and len(qd) == nv and len(qms) == nv and len(refs) == 3
@@ -291,9 +292,15 @@ class SafeController:
             hi = lim
         # ---- _prepare: the model terms and the QP data
         qn, qdn = tc._qn, tc._qdn
-        for i in range(nv):
-            qn[i] = q[i]
-            qdn[i] = qd[i]
+        if nv == 2:  # hip + knee: the loop below, unrolled
+            qn[0] = q[0]
+            qn[1] = q[1]
+            qdn[0] = qd[0]
+            qdn[1] = qd[1]
+        else:
+            for i in range(nv):
+                qn[i] = q[i]
+                qdn[i] = qd[i]
         v = tc.nle_of(qn, qdn).item(a) - ti
         m = self._f_m
         if m is not None:

@@ -58,6 +58,7 @@ Co-DMP and ILC (``exo_codmp.dmp.codmp``, ``exo_codmp.dmp.ilc``), Eqs. 11-17::
     PhaseILC(n_bins=50, Q=0.9, L=0.1, c=0.1, *, bound=None)
         .coupling(phase, e) -> float       # Eq. 15: C_k = c e_k + F_c,k(phase), interpolated
         .record(phase, e) -> None          # accumulate e_k of the running cycle per phase bin
+        .coupling_record(phase, e) -> float  # .coupling then .record, in one call
         .end_cycle() -> None               # Eq. 16: F_c,k+1 = Q (F_c,k + L e_k), clipped to bound
         .reset() -> None ; .feedforward (n_bins,) ; .to_dict() ; PhaseILC.from_dict(d)
         # Eq. 17: e_k = -F_k (the caller passes e = -force)

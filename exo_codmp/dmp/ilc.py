@@ -141,6 +141,28 @@ class PhaseILC:
             raise DMPInputError("phase and e must be finite", key="e")
         return self.c * e + self.feedforward_at(phase)
 
+    def coupling_record(self, phase: float, e: float) -> float:
+        """:meth:`coupling` then :meth:`record` (the online tick's pair, Eq. 15 and the
+        cycle's accumulation), in one call: the same value, checks and state."""
+        if not (phase - phase == 0.0 and e - e == 0.0):  # not finite
+            raise DMPInputError("phase and e must be finite", key="e")
+        n = self.n_bins
+        xr = (phase % TWO_PI) * self._bins_per_rad
+        # feedforward_at(phase)
+        x = xr - 0.5
+        j0f = math.floor(x)
+        a = x - j0f
+        j0 = j0f % n
+        ff = self._ff_list
+        out = self.c * e + ((1.0 - a) * ff[j0] + a * ff[j0 + 1 if j0 + 1 < n else 0])
+        # record(phase, e)
+        j = int(xr)
+        if j >= n:
+            j = n - 1
+        self._sums[j] += e
+        self._counts[j] += 1.0
+        return out
+
     def record(self, phase: float, e: float) -> None:
         """Accumulate the error ``e`` of the running cycle in the bin of ``phase``."""
         if not (phase - phase == 0.0 and e - e == 0.0):

@@ -267,6 +267,11 @@ class CanNode:
         self._closed = False
         self._udp = _udp_fast_path(bus)
         self._deferred: BusError | None = None  # a prefetch() failure, raised by poll()
+        #: ids with exactly one handler (``poll``'s fast path for a data frame)
+        self._solo: dict[tuple[int, bool], FrameHandler] = {}
+        #: ``bus.state`` is python-can's base property, which always answers ACTIVE: the
+        #: per-poll state check can tell nothing and is skipped
+        self._static_state = getattr(type(bus), "state", None) is can.BusABC.state
 
     # -- registration --------------------------------------------------------------
     def add(self, handler: FrameHandler) -> None:
@@ -281,6 +286,10 @@ class CanNode:
                 lst = self._handlers.setdefault(key, [])
                 if handler not in lst:
                     lst.append(handler)
+                if len(lst) == 1:
+                    self._solo[key] = lst[0]
+                else:
+                    self._solo.pop(key, None)
 
     # -- events --------------------------------------------------------------------
     def emit(self, event: HwEvent) -> None:
@@ -427,20 +436,40 @@ class CanNode:
             return self._poll_udp(self._udp, now_s, max_frames)
         recv = self.bus.recv
         dispatch = self.dispatch
+        # no reader thread (checked above) and no listener: a data frame on an id with one
+        # handler goes straight to it (what ``dispatch`` does for it, without the call and
+        # the checks that cannot apply); the lock (re-entrant, as ``dispatch`` takes it) is
+        # held over the whole drain instead of once per frame: every handler still runs
+        # with it held, and ``recv(timeout=0)`` does not block
+        solo = None if self.listeners else self._solo
+        counters = self.counters
         limit = -1 if max_frames is None else max(0, max_frames)
         n = 0
-        while n != limit:
-            try:
-                msg = recv(timeout=0)
-            except (can.CanError, OSError) as err:
-                self.counters.rx_errors += 1
-                self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
-                raise BusError(f"receive failed: {err}") from err
-            if msg is None:
-                break
-            n += 1
-            dispatch(msg, now_s)
-        self._check_state(now_s)
+        with self._lock:
+            while n != limit:
+                try:
+                    msg = recv(timeout=0)
+                except (can.CanError, OSError) as err:
+                    counters.rx_errors += 1
+                    self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
+                    raise BusError(f"receive failed: {err}") from err
+                if msg is None:
+                    break
+                n += 1
+                if solo is not None and not (msg.is_error_frame or msg.is_remote_frame):
+                    handler = solo.get((msg.arbitration_id, msg.is_extended_id))
+                    if handler is not None:
+                        counters.rx_frames += 1
+                        try:
+                            handler.on_frame(msg, now_s)
+                        except Exception as err:  # a driver bug must not stop reception
+                            counters.handler_errors += 1
+                            self.emit(HwEvent(EventKind.HANDLER_FAILED, now_s,
+                                              handler.name, repr(err)))
+                        continue
+                dispatch(msg, now_s)
+        if not self._static_state:
+            self._check_state(now_s)
         return n
 
     def prefetch(self, now_s: float, max_frames: int = 4) -> int:
@@ -498,7 +527,8 @@ class CanNode:
             if bus._filters and not bus._matches_filters(msg):
                 continue
             self.dispatch(msg, now_s)
-        self._check_state(now_s)
+        if not self._static_state:
+            self._check_state(now_s)
         return n
 
     # -- threaded mode -------------------------------------------------------------

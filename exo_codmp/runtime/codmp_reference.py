@@ -59,6 +59,7 @@ from exo_codmp.runtime.reference import (
     Measurements,
     Reference,
     ThighPhaseEstimator,
+    make_reference,
 )
 
 __all__ = ["CoDMPReference", "StrideMeanClock", "codmp_factory"]
@@ -513,7 +514,7 @@ class CoDMPReference:
         self._thigh_on = on
         e = self._force_error(t_s, measurements.interaction_torque_nm)
         ph = dmp.phase
-        C = ilc.coupling(ph, e)  # Eq. 15
+        C = ilc.coupling_record(ph, e)  # Eq. 15, and the error recorded for Eq. 16
         if self.ilc_cadence_scaled:  # + the cadence-scaled channel, read like F_c
             sh = self._shape
             nb = len(sh)
@@ -524,7 +525,6 @@ class CoDMPReference:
             C += (self.cadence_coef * (dmp.tau * self._w_model) ** -self.ilc_cadence_power
                   * ((1.0 - a) * sh[j0] + a * sh[j0 + 1 if j0 + 1 < nb else 0]))
         C *= self.coupling_sign
-        ilc.record(ph, e)
         C_dot = (C - self._C_prev) / dt_s
         self._C_prev = C
         self.last_C = C
@@ -553,7 +553,7 @@ class CoDMPReference:
             self._regress(dt_s, measurements)
         if not (y + yd + ydd) - (y + yd + ydd) == 0.0:  # not finite
             return INVALID_REFERENCE
-        return Reference(y * _DEG, yd * _DEG, ydd * _DEG, dmp.phase, True, strike)
+        return make_reference(y * _DEG, yd * _DEG, ydd * _DEG, dmp.phase, True, strike)
 
     def _regress(self, dt_s: float, m: Measurements) -> None:
         """Eqs. 7-10 on the wearer's knee estimate (deg), finite differences for y', y''."""

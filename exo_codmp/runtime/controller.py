@@ -423,7 +423,7 @@ class ExoController:
 
     def _after_safety(self, t_s: float, tau: float) -> None:
         mon = self.monitor
-        st = mon.state._value_  # the state's name (``.value`` without the property call)
+        st = mon._state._value_  # the state's name (``.state.value`` without the two calls)
         if st == "fault":
             for r in sorted(mon.faults, key=_FAULT_ORDER.index):
                 name = r.value
@@ -521,7 +521,7 @@ class ExoController:
             mon.limits_nm(t_s)[0],
             m.heel_force_n,
             ref.phase_rad if ref is not None else math.nan,
-            _SAFETY_CODE.get(mon.state._value_, -1),
+            _SAFETY_CODE.get(mon._state._value_, -1),
             (t_s - a[8]) * 1e3 if a is not None else math.nan,
         ))
 

@@ -34,6 +34,7 @@ Building blocks for generators: :class:`GaitClock` (phase from heel strikes) and
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 from collections.abc import Callable, Mapping
@@ -118,6 +119,33 @@ class Reference:
 
 
 INVALID_REFERENCE = Reference(0.0, 0.0, 0.0, 0.0, valid=False)
+
+
+def _reference_maker() -> Callable[[float, float, float, float, bool, bool], Reference]:
+    """``Reference(q, qd, qdd, phase, valid, heel_strike)`` for a generator's hot path: the
+    same object (equal, frozen afterwards), its slots filled through their descriptors
+    instead of the frozen dataclass's ``object.__setattr__`` per field (half the cost)."""
+    new = object.__new__
+    cls = Reference
+    s_q, s_qd, s_qdd, s_ph, s_ok, s_hs = (
+        getattr(cls, f.name).__set__ for f in dataclasses.fields(cls))
+
+    def make(q_rad: float, qd_rad_s: float, qdd_rad_s2: float, phase_rad: float,
+             valid: bool, heel_strike: bool) -> Reference:
+        r = new(cls)
+        s_q(r, q_rad)
+        s_qd(r, qd_rad_s)
+        s_qdd(r, qdd_rad_s2)
+        s_ph(r, phase_rad)
+        s_ok(r, valid)
+        s_hs(r, heel_strike)
+        return r
+
+    return make
+
+
+#: ``make_reference(q, qd, qdd, phase, valid, heel_strike)``: a :class:`Reference`, faster
+make_reference = _reference_maker()
 
 
 @runtime_checkable
@@ -574,7 +602,7 @@ class FourierReference:
         phase, strike = self.gait.update(t_s, measurements.heel_force_n)
         w = TWO_PI / self.gait.period_s
         q, dq, ddq = self.evaluate(phase)
-        return Reference(q, dq * w, ddq * w * w, phase, True, strike)
+        return make_reference(q, dq * w, ddq * w * w, phase, True, strike)
 
     def summary(self) -> dict[str, Any]:
         return {"generator": self.name, "heel_strikes": self.gait.strikes,
