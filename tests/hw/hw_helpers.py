@@ -9,6 +9,7 @@ cross-process tests; it prints one JSON line.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import sys
 import threading
@@ -44,6 +45,35 @@ KP_FAULT = 126.0  # error code 1 and 90 degC
 KP_GAP = 127.0  # sensor counter skips 2 frames
 
 SUITE_PROFILE = "ak80-9_mit_v2"
+
+
+class FlakyBus(can.BusABC):
+    """A real python-can bus implementation that wraps another and fails on demand."""
+
+    def __init__(self, inner: can.BusABC, *, fail_send: int = 0,
+                 send_exc: Exception | None = None, fail_recv: int = 0) -> None:
+        self.inner = inner
+        self.fail_send = fail_send
+        self.send_exc = send_exc or can.CanOperationError(
+            "[Errno 105] No buffer space available", error_code=errno.ENOBUFS)
+        self.fail_recv = fail_recv
+        super().__init__(channel=inner.channel_info)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self.fail_send:
+            self.fail_send -= 1
+            raise self.send_exc
+        self.inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self.fail_recv:
+            self.fail_recv -= 1
+            raise can.CanOperationError("receive failed (test)")
+        return self.inner.recv(timeout), False
+
+    def shutdown(self) -> None:
+        self.inner.shutdown()
+        super().shutdown()
 
 
 def _is(kp: float, ref: float) -> bool:

@@ -6,32 +6,11 @@ from typing import Any
 
 import can
 import pytest
+from hw_helpers import FlakyBus
 
 from exo_codmp.hw import BusError, CanNode, EventKind, SensorDriver, load_sensor_profile
 
 TORQUE = load_sensor_profile("interaction_torque")
-
-
-class _FailingRecvBus(can.BusABC):
-    """A real python-can bus implementation wrapping another, failing ``recv`` on demand."""
-
-    def __init__(self, inner: can.BusABC) -> None:
-        self.inner = inner
-        self.fail_recv = 0
-        super().__init__(channel=inner.channel_info)
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        if self.fail_recv:
-            self.fail_recv -= 1
-            raise can.CanOperationError("receive failed (test)")
-        return self.inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        self.inner.shutdown()
-        super().shutdown()
 
 
 def _torque_frame(counter: int, torque_nm: float) -> can.Message:
@@ -45,7 +24,7 @@ def _torque_frame(counter: int, torque_nm: float) -> can.Message:
 def pair(vchannel: str) -> Any:
     inner = can.Bus(interface="virtual", channel=vchannel)
     dev = can.Bus(interface="virtual", channel=vchannel)
-    node = CanNode(_FailingRecvBus(inner), owns_bus=True)
+    node = CanNode(FlakyBus(inner), owns_bus=True)
     yield node, dev
     node.close()
     dev.shutdown()

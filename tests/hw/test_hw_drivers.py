@@ -12,7 +12,7 @@ from typing import Any
 
 import can
 import pytest
-from hw_helpers import KP_FAULT, Responder
+from hw_helpers import KP_FAULT, FlakyBus, Responder
 
 from exo_codmp.errors import HardwareError, InputError
 from exo_codmp.hw import (
@@ -32,35 +32,6 @@ from exo_codmp.runtime.clock import MonotonicClock
 
 PROF = load_actuator_profile("ak80-9_mit_v2")
 TORQUE = load_sensor_profile("interaction_torque")
-
-
-class FlakyBus(can.BusABC):
-    """A real python-can bus implementation that wraps another and fails on demand."""
-
-    def __init__(self, inner: can.BusABC, *, fail_send: int = 0,
-                 send_exc: Exception | None = None, fail_recv: int = 0) -> None:
-        self.inner = inner
-        self.fail_send = fail_send
-        self.send_exc = send_exc or can.CanOperationError(
-            "[Errno 105] No buffer space available", error_code=errno.ENOBUFS)
-        self.fail_recv = fail_recv
-        super().__init__(channel=inner.channel_info)
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if self.fail_send:
-            self.fail_send -= 1
-            raise self.send_exc
-        self.inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        if self.fail_recv:
-            self.fail_recv -= 1
-            raise can.CanOperationError("receive failed (test)")
-        return self.inner.recv(timeout), False
-
-    def shutdown(self) -> None:
-        self.inner.shutdown()
-        super().shutdown()
 
 
 def _lockstep(host: can.BusABC, dev: can.BusABC, prof: Any = PROF, n: int = 50,
