@@ -284,17 +284,7 @@ class Walker:
         key = (s.phase_rad, s.amplitude_rad, s.walk_scale, self.last_phase_rate)
         if key == self._cache_key and self._cache is not None:
             return self._cache
-        # _eval_both(s.phase_rad), inline (the same arithmetic)
-        x = (s.phase_rad % _TWO_PI) * _TABLE_SCALE
-        i = int(x)
-        if i >= _TABLE_N:
-            i = _TABLE_N - 1
-        f = x - i
-        r0 = _TABLE[i]
-        r1 = _TABLE[i + 1]
-        g = 1.0 - f
-        hy, hdy, hddy = g * r0[0] + f * r1[0], g * r0[1] + f * r1[1], g * r0[2] + f * r1[2]
-        ky, kdy, kddy = g * r0[3] + f * r1[3], g * r0[4] + f * r1[4], g * r0[5] + f * r1[5]
+        hy, hdy, hddy, ky, kdy, kddy = _eval_both(s.phase_rad)
         w = s.walk_scale
         rate = self.last_phase_rate if w > 0.0 else 0.0
         hs = w * p.hip_scale

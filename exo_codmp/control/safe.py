@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_codmp.config import ControllerConfig, SafetyConfig, check_controller_within_safety
-from exo_codmp.control.qp import TrackingController
+from exo_codmp.control.qp import TrackingController, acceleration_bounds, closed_form_1dof
 from exo_codmp.model.leg import LegModel
 from exo_codmp.safety.monitor import SafetyInputs, SafetyMonitor, SafetyState
 
@@ -315,51 +315,13 @@ class SafeController:
         kp, kd, am = self._f_gains
         x = refs[2] + kp * (refs[0] - qa) + kd * (refs[1] - qda)
         d = -am if x < -am else (am if x > am else x)
-        # acceleration_bounds(qa, qda, q_min, q_max, qd_max, dt, horizon, a_max), inline
         qmin, qmax, qdmax, dt, hor = self._f_climits
-        a_lo = (-qdmax - qda) / dt
-        a_hi = (qdmax - qda) / dt
-        t2 = 0.5 * hor * hor
-        pred = qa + qda * hor
-        x = (qmin - pred) / t2
-        if x > a_lo:
-            a_lo = x
-        x = (qmax - pred) / t2
-        if x < a_hi:
-            a_hi = x
-        if a_lo > a_hi:
-            a_lo = a_hi = 0.5 * (a_lo + a_hi)
-        if a_lo < -am:
-            a_lo = -am
-        elif a_lo > am:
-            a_lo = am
-        if a_hi < -am:
-            a_hi = -am
-        elif a_hi > am:
-            a_hi = am
+        a_lo, a_hi = acceleration_bounds(qa, qda, qmin, qmax, qdmax, dt, hor, am)
         x = v + d + a_lo + a_hi + m
         if not (m > 0.0 and x - x == 0.0):
             return None
-        # closed_form_1dof(m, v, d, a_lo, a_hi, lo, hi, w_q, w_tau, w_s), inline
         wq, wt, ws = tc._weights
-        num = wq * d - wt * m * v
-        den = wq + wt * m * m
-        x = num / den
-        if x < a_lo:
-            x = (num + ws * a_lo) / (den + ws)
-        elif x > a_hi:
-            x = (num + ws * a_hi) / (den + ws)
-        x_lo = (lo - v) / m
-        x_hi = (hi - v) / m
-        if x < x_lo:
-            x = x_lo
-        elif x > x_hi:
-            x = x_hi
-        tau = m * x + v
-        if tau < lo:
-            tau = lo
-        elif tau > hi:
-            tau = hi
+        tau = closed_form_1dof(m, v, d, a_lo, a_hi, lo, hi, wq, wt, ws)[0]
         raw = tau
         # the final clip of TrackingController._step
         if not tau - tau == 0.0:

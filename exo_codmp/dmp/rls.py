@@ -103,6 +103,22 @@ class _RLSBase:
     def n_basis(self) -> int:
         return int(self.centers.size)
 
+    def _initial_weights(self, weights: Any) -> FloatArray:
+        """(m,) initial weights: zeros (the paper's w_i,0) or a validated copy."""
+        m = self.n_basis
+        w = np.zeros(m) if weights is None else as_finite_1d(weights, "weights").copy()
+        if w.size != m:
+            raise DMPInputError(f"must have {m} entries", key="weights")
+        return w
+
+    def _restore_progress(self, d: Any, source: str | None) -> None:
+        """The learning progress of :meth:`_base_dict` (last phase, counters), from ``d``."""
+        from exo_codmp.dmp.serialization import get_int
+
+        self.last_phase = _opt_float(d, "last_phase", source)
+        self.n_updates = get_int(d, "n_updates", source=source)
+        self.n_frozen = get_int(d, "n_frozen", source=source)
+
     def _lam(self, phase: float, dt: float) -> float | None:
         """lambda for this update, or None if the update is frozen (phase not advancing)."""
         if not (math.isfinite(phase) and dt >= 0.0 and math.isfinite(dt)):
@@ -190,9 +206,7 @@ class PerBasisRLS(_RLSBase):
     ) -> None:
         super().__init__(centers, h, r, memory_s, memory_cycles, min_phase_step)
         m = self.n_basis
-        self.weights = np.zeros(m) if weights is None else as_finite_1d(weights, "weights").copy()
-        if self.weights.size != m:
-            raise DMPInputError(f"must have {m} entries", key="weights")
+        self.weights = self._initial_weights(weights)
         if np.ndim(p0) == 0:
             self.P = np.full(m, positive_float(p0, "p0"))
         else:
@@ -251,7 +265,7 @@ class PerBasisRLS(_RLSBase):
     @classmethod
     def from_dict(cls, d: Any, *, source: str | None = None) -> PerBasisRLS:
         """Rebuild from :meth:`to_dict` output (validated)."""
-        from exo_codmp.dmp.serialization import check_format, get_float, get_float_list, get_int
+        from exo_codmp.dmp.serialization import check_format, get_float, get_float_list
 
         check_format(d, _FMT_PB, _VERSION, source=source)
         c = get_float_list(d, "centers", None, source=source)
@@ -269,9 +283,7 @@ class PerBasisRLS(_RLSBase):
             min_phase_step=get_float(d, "min_phase_step", source=source),
         )
         obj.P = np.array(get_float_list(d, "P", m, source=source))
-        obj.last_phase = _opt_float(d, "last_phase", source)
-        obj.n_updates = get_int(d, "n_updates", source=source)
-        obj.n_frozen = get_int(d, "n_frozen", source=source)
+        obj._restore_progress(d, source)
         return obj
 
 
@@ -311,9 +323,7 @@ class FullRLS(_RLSBase):
     ) -> None:
         super().__init__(centers, h, r, memory_s, memory_cycles, min_phase_step)
         m = self.n_basis
-        self.weights = np.zeros(m) if weights is None else as_finite_1d(weights, "weights").copy()
-        if self.weights.size != m:
-            raise DMPInputError(f"must have {m} entries", key="weights")
+        self.weights = self._initial_weights(weights)
         if P is None:
             self.P = np.eye(m) * positive_float(p0, "p0")
         else:
@@ -361,7 +371,7 @@ class FullRLS(_RLSBase):
     @classmethod
     def from_dict(cls, d: Any, *, source: str | None = None) -> FullRLS:
         """Rebuild from :meth:`to_dict` output (validated)."""
-        from exo_codmp.dmp.serialization import check_format, get_float, get_float_list, get_int
+        from exo_codmp.dmp.serialization import check_format, get_float, get_float_list
 
         check_format(d, _FMT_FULL, _VERSION, source=source)
         c = get_float_list(d, "centers", None, source=source)
@@ -385,7 +395,5 @@ class FullRLS(_RLSBase):
             min_phase_step=get_float(d, "min_phase_step", source=source),
         )
         obj.P = pm  # exact (no re-symmetrisation on load)
-        obj.last_phase = _opt_float(d, "last_phase", source)
-        obj.n_updates = get_int(d, "n_updates", source=source)
-        obj.n_frozen = get_int(d, "n_frozen", source=source)
+        obj._restore_progress(d, source)
         return obj
