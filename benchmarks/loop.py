@@ -13,15 +13,20 @@ hypervisor preempts it. So we run:
   --bus udp_multicast --json``, one continuous run of ``--duration`` s), with a bare loop of
   ``--duration`` / 2 s just before and just after it (``loop_bare_around_udp``);
 
+- ``loop_bare_pair`` (unless ``--no-udp``): the like-for-like baseline of that two-process
+  run: the same bare loop while a second process runs a bare loop of ~60 µs of work per period
+  (about the bench's step) at a lower SCHED_FIFO priority, as the bench process does;
+
 and report each one's tick latency (release to completion) median/p99/max, its miss rate, its
-stalls (ticks > 10 ms late or long: VM preemptions) and the miss-rate ratio ours / bare (goal
-<= 1.5).
+stalls (ticks > 10 ms late or long: VM preemptions), the CPU time the hypervisor stole while it
+ran (``steal_pct``, from /proc/stat: the share of both vCPUs' time) and the miss-rate ratio
+ours / bare (goal <= 1.5).
 
     python3 benchmarks/loop.py [--duration 30] [--segment 5] [--rate 1000] [--no-udp]
 
 Prints a table, then one JSON object per line (``name``, ``median_us``, ``p99_us``,
-``max_us``, ``miss_rate``, ``misses``, ``periods``, ``stalls_over_10ms``; and
-``loop_ratio`` / ``loop_ratio_udp`` with ``ratio``).
+``max_us``, ``miss_rate``, ``misses``, ``periods``, ``stalls_over_10ms``, ``steal_pct``; and
+``loop_ratio`` / ``loop_ratio_udp`` / ``loop_ratio_udp_pair`` with ``ratio``).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from _host import StealMeter
 
 from exo_codmp.runtime.clock import MonotonicClock
 from exo_codmp.runtime.loop import FixedRateLoop, TickStats, gc_frozen, realtime_priority
@@ -120,6 +126,41 @@ def bare_run(work: Callable[[], None], seconds: float, rate_hz: float) -> TickSt
     return stats
 
 
+#: The partner process's work per period (µs): about the bench's step over udp_multicast.
+PARTNER_WORK_US = 60.0
+
+
+def partner_main(seconds: float, rate_hz: float) -> int:
+    """The second process of ``loop_bare_pair``: calibrate, say ``ready``, wait for ``go`` on
+    stdin, then run a bare loop of :data:`PARTNER_WORK_US` at SCHED_FIFO priority 40 (the
+    bench process's)."""
+    work, _ = make_work(PARTNER_WORK_US)
+    print("ready", flush=True)
+    if sys.stdin.readline().strip() != "go":
+        return 1
+    n = max(1, int(seconds * rate_hz))
+    stats = TickStats(1.0 / rate_hz, n)
+    with realtime_priority(40), gc_frozen():
+        bare_segment(work, stats, n, rate_hz)
+    return 0
+
+
+def bare_pair_run(work: Callable[[], None], seconds: float, rate_hz: float) -> TickStats:
+    """:func:`bare_run` while a partner process (:func:`partner_main`) loads the other vCPU."""
+    child = subprocess.Popen(
+        [sys.executable, __file__, "--partner", str(seconds + 1.0), "--rate", str(rate_hz)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert child.stdin is not None and child.stdout is not None
+    try:
+        if child.stdout.readline().strip() != "ready":
+            raise RuntimeError("the partner loop did not start")
+        child.stdin.write("go\n")
+        child.stdin.flush()
+        return bare_run(work, seconds, rate_hz)
+    finally:
+        child.wait(timeout=seconds + 30)
+
+
 def udp_run(duration_s: float) -> dict[str, Any] | None:
     """The real two-process run (``exo-codmp bench nominal --bus udp_multicast --json``)."""
     from sim_bench.netns import netns_available
@@ -152,7 +193,7 @@ class _Accumulate:
         self.total.record_skipped(part.skipped)
 
 
-def _row(name: str, stats: TickStats) -> dict[str, Any]:
+def _row(name: str, stats: TickStats, steal_pct: float | None) -> dict[str, Any]:
     s = stats.summary()
     lat = s["tick_latency_us"]
     return {
@@ -165,6 +206,7 @@ def _row(name: str, stats: TickStats) -> dict[str, Any]:
         "misses": s["deadline_misses"],
         "periods": s["periods"],
         "stalls_over_10ms": stalls_over(stats),
+        "steal_pct": steal_pct,
     }
 
 
@@ -178,8 +220,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--segment", type=float, default=5.0, help="alternation segment (s)")
     p.add_argument("--rate", type=float, default=1000.0, help="loop rate (Hz)")
     p.add_argument("--no-udp", action="store_true",
-                   help="skip the real controller over udp_multicast (two processes)")
+                   help="skip the real controller over udp_multicast (two processes) and its "
+                        "two-process bare baseline")
+    p.add_argument("--partner", type=float, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.partner is not None:  # the second process of loop_bare_pair
+        return partner_main(args.partner, args.rate)
     if not (args.duration > 0 and args.segment > 0 and args.rate > 0):
         p.error("--duration, --segment and --rate must be > 0")
 
@@ -199,21 +245,23 @@ def main(argv: list[str] | None = None) -> int:
                          realtime=True, capacity=n_seg, handle_signals=True)
     rt_report = None
     done = 0
-    while done < n_total:
-        n = min(n_seg, n_total - done)
-        seg_stats.reset()
-        with realtime_priority(), gc_frozen():
-            bare_segment(work, seg_stats, n, args.rate)
-        bare.add(seg_stats)
-        gc.collect()
-        res = loop.run(max_ticks=n)
-        rt_report = res.realtime
-        ours.add(loop.stats)
-        done += n
-        if res.stop_reason.startswith("signal"):
-            break
+    with StealMeter() as steal_bare:  # both loops alternate: one steal figure for the two
+        while done < n_total:
+            n = min(n_seg, n_total - done)
+            seg_stats.reset()
+            with realtime_priority(), gc_frozen():
+                bare_segment(work, seg_stats, n, args.rate)
+            bare.add(seg_stats)
+            gc.collect()
+            res = loop.run(max_ticks=n)
+            rt_report = res.realtime
+            ours.add(loop.stats)
+            done += n
+            if res.stop_reason.startswith("signal"):
+                break
 
-    rows = [_row("loop_bare", bare.total), _row(f"loop_runtime_{tick_name}", ours.total)]
+    rows = [_row("loop_bare", bare.total, steal_bare.percent),
+            _row(f"loop_runtime_{tick_name}", ours.total, steal_bare.percent)]
     b, o = rows[0]["miss_rate"], rows[1]["miss_rate"]
     ratio = _ratio(o, b)
 
@@ -221,10 +269,18 @@ def main(argv: list[str] | None = None) -> int:
     udp_summary: dict[str, Any] | None = None
     if not args.no_udp:
         around = _Accumulate(period, n_total + 2)
-        around.add(bare_run(work, args.duration / 2, args.rate))
-        udp_summary = udp_run(args.duration)
-        around.add(bare_run(work, args.duration / 2, args.rate))
-        udp_rows.append(_row("loop_bare_around_udp", around.total))
+        with StealMeter() as steal_around:
+            around.add(bare_run(work, args.duration / 2, args.rate))
+        with StealMeter() as steal_udp:
+            udp_summary = udp_run(args.duration)
+        with StealMeter() as steal_after:
+            around.add(bare_run(work, args.duration / 2, args.rate))
+        with StealMeter() as steal_pair:
+            pair = bare_pair_run(work, args.duration, args.rate)
+        st = [x for x in (steal_around.percent, steal_after.percent) if x is not None]
+        udp_rows.append(_row("loop_bare_around_udp", around.total,
+                             round(sum(st) / len(st), 2) if st else None))
+        udp_rows.append(_row("loop_bare_pair", pair, steal_pair.percent))
         if udp_summary is not None:
             lat = udp_summary["tick_latency_us"]
             mb = udp_summary.get("miss_breakdown", {})
@@ -237,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
                 "periods": udp_summary["ticks"] + mb.get("skipped_periods", 0),
                 "stalls_over_10ms": mb.get("stalls", {}).get("count"),
                 "faults_detected": [f["reason"] for f in udp_summary["faults_detected"]],
+                "steal_pct": steal_udp.percent,
                 "miss_breakdown": mb,
             })
 
@@ -247,29 +304,35 @@ def main(argv: list[str] | None = None) -> int:
               f"mlockall={rt_report.mlockall}, gc frozen={rt_report.gc_frozen}"
               + (f", notes: {'; '.join(rt_report.notes)}" if rt_report.notes else ""))
     print(f"{'loop':<28}{'median µs':>11}{'p99 µs':>10}{'max µs':>10}{'misses':>8}"
-          f"{'periods':>9}{'miss %':>9}{'stalls':>8}")
+          f"{'periods':>9}{'miss %':>9}{'stalls':>8}{'steal %':>9}")
     for r in rows + udp_rows:
         print(f"{r['name']:<28}{r['median_us']:>11.1f}{r['p99_us']:>10.1f}{r['max_us']:>10.1f}"
               f"{r['misses']:>8d}{r['periods']:>9d}{100 * r['miss_rate']:>9.3f}"
-              f"{r['stalls_over_10ms']!s:>8}")
+              f"{r['stalls_over_10ms']!s:>8}{r['steal_pct']!s:>9}")
     print(f"miss-rate ratio ours/bare, synthetic tick: {ratio:.2f} (goal <= 1.5)")
-    udp_ratio = None
-    if len(udp_rows) == 2:
-        udp_ratio = _ratio(udp_rows[1]["miss_rate"], udp_rows[0]["miss_rate"])
+    udp_ratio = pair_ratio = None
+    if len(udp_rows) == 3:
+        ours_udp, pair_rate = udp_rows[2]["miss_rate"], udp_rows[1]["miss_rate"]
+        udp_ratio = _ratio(ours_udp, udp_rows[0]["miss_rate"])
+        pair_ratio = _ratio(ours_udp, pair_rate)
         print(f"miss-rate ratio ours/bare, real controller over udp_multicast (bare loop "
               f"{args.duration / 2:g} s before + after): {udp_ratio:.2f} (goal <= 1.5); faults "
-              f"{udp_rows[1]['faults_detected']}")
+              f"{udp_rows[2]['faults_detected']}")
+        print(f"miss-rate ratio ours/bare pair (two processes, as the udp run): "
+              f"{pair_ratio:.2f}")
     for r in rows + udp_rows:
         print(json.dumps(r))
     print(json.dumps({"name": "loop_ratio", "median_us": rows[1]["median_us"],
                       "p99_us": rows[1]["p99_us"], "ratio": ratio if math.isfinite(ratio)
                       else None, "miss_rate": o, "bare_miss_rate": b}))
-    if udp_ratio is not None:
-        print(json.dumps({"name": "loop_ratio_udp", "median_us": udp_rows[1]["median_us"],
-                          "p99_us": udp_rows[1]["p99_us"],
-                          "ratio": udp_ratio if math.isfinite(udp_ratio) else None,
-                          "miss_rate": udp_rows[1]["miss_rate"],
-                          "bare_miss_rate": udp_rows[0]["miss_rate"]}))
+    if udp_ratio is not None and pair_ratio is not None:
+        for name, r, base in (("loop_ratio_udp", udp_ratio, udp_rows[0]),
+                              ("loop_ratio_udp_pair", pair_ratio, udp_rows[1])):
+            print(json.dumps({"name": name, "median_us": udp_rows[2]["median_us"],
+                              "p99_us": udp_rows[2]["p99_us"],
+                              "ratio": r if math.isfinite(r) else None,
+                              "miss_rate": udp_rows[2]["miss_rate"],
+                              "bare_miss_rate": base["miss_rate"]}))
     return 0
 
 

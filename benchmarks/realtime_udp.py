@@ -17,7 +17,8 @@ after the first fault. A stall longer than the feedback timeout makes the contro
 stale-data fault (zero torque): that is the correct reaction, reported, not hidden.
 
 Prints a table and one JSON line per run (``name`` realtime_udp_<scenario>, ``median_us``,
-``p99_us``, ``miss_rate``, ``miss_breakdown``, ...). Skips (exit 0, a note) without namespaces.
+``p99_us``, ``miss_rate``, ``miss_breakdown``, ``steal_pct``: the share of both vCPUs' time the
+hypervisor stole during the run, from /proc/stat, ...). Skips (exit 0, a note) without namespaces.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import json
 import subprocess
 import sys
 from typing import Any
+
+from _host import StealMeter
 
 from sim_bench.netns import netns_available
 
@@ -57,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     rows = []
     for i in range(args.runs):
-        s = one_run(args.scenario, args.duration)
+        with StealMeter() as steal:
+            s = one_run(args.scenario, args.duration)
         if s is None:
             return 1
         lat = s["tick_latency_us"]
@@ -71,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
                "torque_limit_violations": s["torque_limit_violations"],
                "faults_detected": s["faults_detected"], "final_state": s["final_state"],
                "frames_sent": s["frames_sent"], "frames_received": s["frames_received"],
-               "sched_fifo": s["realtime"]["sched_fifo"],
+               "sched_fifo": s["realtime"]["sched_fifo"], "steal_pct": steal.percent,
                "meets_miss_target": s["miss_rate"] <= 0.005,
                "meets_p99_target": lat["p99"] <= 500}
         rows.append(row)
@@ -82,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{lat['median']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} µs (target p99 <= "
               f"500), SCHED_FIFO {s['realtime']['sched_fifo']}, tracking RMSE "
               f"{s['tracking_rmse_deg']} deg, faults "
-              f"{[f['reason'] for f in s['faults_detected']]}, final state {s['final_state']}")
+              f"{[f['reason'] for f in s['faults_detected']]}, final state {s['final_state']}, "
+              f"CPU time stolen by the hypervisor {steal.percent} %")
         if mb:
             states = ", ".join(f"{k} {v['misses']}/{v['ticks']} (p99 {v['p99_us']:.0f} µs)"
                                for k, v in mb["by_state"].items())
