@@ -326,11 +326,11 @@ def main(argv: list[str] | None = None) -> int:
                       "p99_us": rows[1]["p99_us"], "ratio": ratio if math.isfinite(ratio)
                       else None, "miss_rate": o, "bare_miss_rate": b}))
     if udp_ratio is not None and pair_ratio is not None:
-        for name, r, base in (("loop_ratio_udp", udp_ratio, udp_rows[0]),
+        for name, q, base in (("loop_ratio_udp", udp_ratio, udp_rows[0]),
                               ("loop_ratio_udp_pair", pair_ratio, udp_rows[1])):
             print(json.dumps({"name": name, "median_us": udp_rows[2]["median_us"],
                               "p99_us": udp_rows[2]["p99_us"],
-                              "ratio": r if math.isfinite(r) else None,
+                              "ratio": q if math.isfinite(q) else None,
                               "miss_rate": udp_rows[2]["miss_rate"],
                               "bare_miss_rate": base["miss_rate"]}))
     return 0
