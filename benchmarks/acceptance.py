@@ -16,7 +16,8 @@ Everything but the timing (realtime factor, tick latency, deadline misses) is th
 (a test proves the frames are identical). Then one JSON object per line with ``name``
 (``acceptance_<scenario>`` on virtual, ``acceptance_<scenario>_lockstep`` on lockstep),
 ``bus``, ``median_us`` / ``p99_us`` (controller tick compute in lockstep), the figures and the
-checks.
+checks, and ``steal_pct`` (the share of CPU time the hypervisor stole during the run, from
+/proc/stat: the realtime factor drops with it).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import itertools
 import json
 import sys
 import time
+
+from _host import StealMeter
 
 from sim_bench import list_scenarios, load_scenario
 from sim_bench.cli_bench import _jsonable, run_bench
@@ -55,8 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration is not None:
             sc = sc.with_changes(duration_s=args.duration)
         t0 = time.perf_counter()
-        s = run_bench(sc, bus=bus).summary
+        with StealMeter() as steal:
+            s = run_bench(sc, bus=bus).summary
         s["wall_s"] = time.perf_counter() - t0
+        s["steal_pct"] = steal.percent
         results.append(s)
         checks = s["checks"]
         bad = [k for k, c in checks.items() if c["pass"] is False]
@@ -66,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
               f"viol {s['torque_limit_violations']}  rtf {s['realtime_factor']:5.2f}  "
               f"faults {[f['reason'] for f in s['faults_detected']][:3]}  "
               f"safe-stop {s['safe_stop_latency_ms']}  final {s['final_state']}  "
+              f"steal {s['steal_pct']} %  "
               f"{'OK' if not bad else 'FAIL ' + ','.join(bad)}", flush=True)
     for s in results:
         lat = s["tick_latency_us"]
