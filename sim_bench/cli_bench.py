@@ -256,12 +256,13 @@ def run_bench(
             clock: Any
             if realtime:
                 assert mono is not None
-                t_origin = mono.now()
+                wall_clock = mono
+                t_origin = wall_clock.now()
 
                 class _Paced(LockstepClock):
                     def sleep_until(self, t_s: float) -> None:
                         super().sleep_until(t_s)
-                        mono.sleep_until(t_origin + t_s)
+                        wall_clock.sleep_until(t_origin + t_s)
 
                 clock = _Paced(advance, max_dt_s=scenario.dt_s)
             else:
@@ -281,10 +282,10 @@ def run_bench(
             wall = res.wall_s
             summary = _summarize(scenario, ctl, bench, truth, res, wall, stop_info)
             summary["bus"] = bus
-            arrays = {**ctl.recorder.column_dict(), **{f"truth_{k}": v for k, v in
-                                                       truth.arrays().items()}}
+            recorded = _recording(ctl)
+            arrays = {**recorded, **{f"truth_{k}": v for k, v in truth.arrays().items()}}
             if record_dir is not None:
-                write_session(record_dir, ctl.recorder.column_dict(),
+                write_session(record_dir, recorded,
                               session={**summary, "config": _config_dict(cfg)},
                               name=f"bench {scenario.name}")
         finally:
@@ -303,6 +304,14 @@ def run_bench(
     return BenchRun(summary, arrays)
 
 
+def _recording(ctl: Any) -> dict[str, np.ndarray]:
+    """The session columns a bench run recorded (``bench_runtime_config`` always records)."""
+    rec = ctl.recorder
+    if rec is None:
+        raise RuntimeError("the bench's controller has no recorder")
+    return dict(rec.column_dict())
+
+
 def _config_dict(cfg: Any) -> dict[str, Any]:
     import dataclasses
 
@@ -312,7 +321,8 @@ def _config_dict(cfg: Any) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------- scoring
 def _cycle_rms(t: np.ndarray, x: np.ndarray, cyc: np.ndarray) -> tuple[list[float], list[float]]:
     """RMS of x per complete walker gait cycle, and each cycle's start time."""
-    out, starts = [], []
+    out: list[float] = []
+    starts: list[float] = []
     if cyc.size == 0:
         return out, starts
     for c in range(int(np.nanmin(cyc)), int(np.nanmax(cyc))):  # the last one is incomplete
@@ -326,7 +336,7 @@ def _cycle_rms(t: np.ndarray, x: np.ndarray, cyc: np.ndarray) -> tuple[list[floa
 
 def _summarize(scenario: Any, ctl: Any, bench: Any, truth: _TruthLog, res: Any, wall: float,
                stop_info: dict[str, Any]) -> dict[str, Any]:
-    cols = ctl.recorder.column_dict()
+    cols = _recording(ctl)
     tr = truth.arrays()
     n = min(len(cols["time_s"]), len(tr["t_s"]))
     # truth row k is the state after the bench step that FOLLOWS tick k
@@ -553,8 +563,9 @@ def _bench_process_main(argv: list[str]) -> int:
                 clock.sleep_until(t0 + k * sc.dt_s)
                 bench.step()
                 truth.sample(bench)
-        np.savez(a.truth_out, **truth.arrays(), link_dropped=np.array(
-            [bench.link.counters.dropped_loss + bench.link.counters.dropped_silence]))
+        saved: dict[str, Any] = {**truth.arrays(), "link_dropped": np.array(
+            [bench.link.counters.dropped_loss + bench.link.counters.dropped_silence])}
+        np.savez(a.truth_out, **saved)
         json.dump({"faults_injected": bench.faults_injected()},
                   open(a.truth_out + ".json", "w"))
     return 0
@@ -680,7 +691,7 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
             if child.poll() is None:
                 child.kill()
                 child.wait()
-        cols = ctl.recorder.column_dict()
+        cols = _recording(ctl)
         # the two processes have different time origins: align on the bench's clock
         s = ctl.summary()
         stats = res.stats
