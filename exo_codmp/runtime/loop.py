@@ -55,6 +55,9 @@ __all__ = [
 
 #: Buffer capacity when the run length is not known in advance: 2**20 ticks, 17.5 min at 1 kHz.
 DEFAULT_CAPACITY = 1 << 20
+#: Most ``idle`` calls in the catch-up before the first release (with CanNode.prefetch: 4000
+#: frames, seconds of a rig's traffic).
+CATCH_UP_CALLS = 1000
 
 TickFunction = Callable[[float, float], object]
 """``tick(t_s, dt_s)``: ``t_s`` the wake time on the loop's clock (s), ``dt_s`` the nominal time
@@ -331,6 +334,9 @@ class FixedRateLoop:
         called back to back in the spin window until ``idle_guard_s`` before the release;
         with any other clock, once before each wait. Its work is not part of a tick's
         latency, but a call that runs past the release makes the tick late (lateness).
+        Before the first release it is also called back to back until it returns a falsy
+        value (nothing left to do; at most :data:`CATCH_UP_CALLS` times), so what arrived
+        during the set-up does not land in the first tick.
     idle_guard_s:
         No ``idle`` call starts later than this before a release (s; default 50 µs).
     """
@@ -439,6 +445,8 @@ class FixedRateLoop:
             if self.realtime:
                 rt_info = stack.enter_context(realtime_priority(self.rt_priority))
             frozen = stack.enter_context(gc_frozen()) if self.freeze_gc else False
+            if self.idle is not None:
+                self._catch_up(self.idle)
             t_start = self.clock.now()  # after the set-up (gc.collect takes milliseconds)
             wall0 = time.perf_counter()
             try:
@@ -477,6 +485,18 @@ class FixedRateLoop:
         stop_wall = time.perf_counter() - wall0 - wall_ticks
         return LoopResult(reason, self.stats.summary(), report, t_start, t_end, wall_ticks,
                           extra={"stop_sequence_wall_s": stop_wall})
+
+    def _catch_up(self, idle: Callable[[float], object]) -> None:
+        """Before the first release: call ``idle`` back to back until it reports nothing done
+        (a falsy return, e.g. :meth:`~exo_codmp.hw.CanNode.prefetch` taking no frame), at
+        most :data:`CATCH_UP_CALLS` times. What arrived during the set-up (the frames of the
+        milliseconds ``gc.collect`` takes) is handled here instead of in the first tick,
+        which would otherwise start with a backlog (measured over udp_multicast: a first
+        tick of 1.5-3.3 ms, nearly all of it draining that backlog)."""
+        now = self.clock.now
+        for _ in range(CATCH_UP_CALLS):
+            if not idle(now()):
+                return
 
     def _run_ticks(self, t0: float, n_bound: int | None) -> float:
         clock = self.clock

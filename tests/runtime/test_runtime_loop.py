@@ -14,7 +14,13 @@ import numpy as np
 import pytest
 
 from exo_codmp.runtime.clock import LockstepClock, MonotonicClock, SimulatedClock
-from exo_codmp.runtime.loop import FixedRateLoop, TickStats, gc_frozen, realtime_priority
+from exo_codmp.runtime.loop import (
+    CATCH_UP_CALLS,
+    FixedRateLoop,
+    TickStats,
+    gc_frozen,
+    realtime_priority,
+)
 
 
 def test_lockstep_releases_are_exact_and_counted() -> None:
@@ -325,9 +331,40 @@ def test_loop_idle_hook_runs_between_ticks_with_a_simulated_clock() -> None:
                          stopwatch=clock.now, idle=idles.append)
     res = loop.run(max_ticks=5)
     assert res.stats["ticks"] == 5 and res.stats["deadline_misses"] == 0
-    # a clock without sleep_until_polling: idle once before each wait, at the current time
-    np.testing.assert_allclose(idles, [0.0, 0.0, 1e-3, 2e-3, 3e-3], atol=1e-12)
+    # the catch-up call before the first release (append returns None: nothing left), then,
+    # with a clock without sleep_until_polling, idle once before each wait at the current time
+    np.testing.assert_allclose(idles, [0.0, 0.0, 0.0, 1e-3, 2e-3, 3e-3], atol=1e-12)
     np.testing.assert_allclose(ticks, np.arange(5) * 1e-3, atol=1e-12)
+
+
+def test_loop_catches_up_the_idle_work_before_the_first_tick() -> None:
+    # what arrived during the set-up is handled before the first release, not in the tick
+    clock = SimulatedClock()
+    backlog = [7, 7, 7, 3]  # frames taken per call, then nothing
+    taken: list[int] = []
+    seen_at_first_tick: list[int] = []
+
+    def idle(now_s: float) -> int:
+        n = backlog.pop(0) if backlog else 0
+        taken.append(n)
+        return n
+
+    loop = FixedRateLoop(lambda t, dt: seen_at_first_tick.append(sum(taken)), rate_hz=1000.0,
+                         clock=clock, stopwatch=clock.now, idle=idle)
+    loop.run(max_ticks=2)
+    assert seen_at_first_tick[0] == 24 and taken[:5] == [7, 7, 7, 3, 0]
+
+    # an idle hook that always says it did something is cut off, and the loop still runs
+    calls = [0]
+
+    def busy(now_s: float) -> bool:
+        calls[0] += 1
+        return True
+
+    res = FixedRateLoop(lambda t, dt: None, rate_hz=1000.0, clock=SimulatedClock(),
+                        idle=busy).run(max_ticks=1)
+    assert res.stats["ticks"] == 1
+    assert calls[0] == CATCH_UP_CALLS + 1  # the catch-up, then once before the release
 
 
 class _PollingClock(SimulatedClock):
