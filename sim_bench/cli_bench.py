@@ -566,8 +566,8 @@ def _bench_process_main(argv: list[str]) -> int:
         saved: dict[str, Any] = {**truth.arrays(), "link_dropped": np.array(
             [bench.link.counters.dropped_loss + bench.link.counters.dropped_silence])}
         np.savez(a.truth_out, **saved)
-        json.dump({"faults_injected": bench.faults_injected()},
-                  open(a.truth_out + ".json", "w"))
+        Path(a.truth_out + ".json").write_text(
+            json.dumps({"faults_injected": bench.faults_injected()}))
     return 0
 
 
