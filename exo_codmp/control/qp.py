@@ -509,20 +509,11 @@ class TrackingController:
 
         if self._closed:
             self._solve_closed_form()
-            st.solved += 1
-            sc = st.status_counts
-            sc["closed_form"] = sc.get("closed_form", 0) + 1
-            self.last_ok = True
-            self.last_fallback = False
-            self.last_status = "closed_form"
+            self._note_solved("closed_form")
         else:
             status = self._solve_osqp()
             if status == _SOLVED:
-                st.solved += 1
-                self._count("solved")
-                self.last_ok = True
-                self.last_fallback = False
-                self.last_status = "solved"
+                self._note_solved("solved")
             else:
                 name = self._status_name(status)
                 st.fallbacks += 1
@@ -543,6 +534,14 @@ class TrackingController:
     def _count(self, name: str) -> None:
         sc = self.stats.status_counts
         sc[name] = sc.get(name, 0) + 1
+
+    def _note_solved(self, status: str) -> None:
+        """Book a tick whose QP was solved (``status``: "solved" or "closed_form")."""
+        self.stats.solved += 1
+        self._count(status)
+        self.last_ok = True
+        self.last_fallback = False
+        self.last_status = status
 
     @staticmethod
     def _status_name(status: int) -> str:

@@ -128,8 +128,7 @@ class SafeController:
         self._f_tmax = mon._tau_max[0]
         self._f_mstep = mon._step_max[0]
         self._f_mlimits = (mon._q_min[0], mon._q_max[0], mon._qd_max[0], mon._int_max[0])
-        self._f_timeouts = (sc.actuator_timeout_s, sc.interaction_timeout_s, sc.imu_timeout_s,
-                            sc.foot_timeout_s, sc.temperature_max_c)
+        self._f_timeouts = (sc.actuator_timeout_s, sc.temperature_max_c)
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
@@ -245,7 +244,7 @@ class SafeController:
         if (inp.actuator_error or inp.bus_error or inp.deadline_missed or inp.operator_stop
                 or not now_s >= mon._last_now):
             return None
-        to_act, to_int, to_imu, to_foot, temp_max = self._f_timeouts
+        to_act, temp_max = self._f_timeouts
         t_act = inp.actuator_t_s
         temp = inp.temperature_c
         if not (abs(now_s - t_act) <= to_act and temp <= temp_max):
@@ -258,22 +257,11 @@ class SafeController:
         if not (m_qmin <= qa <= m_qmax and abs(qda) <= m_qdmax and abs(ti) <= m_imax):
             return None
         # finite only if every term is (an overflow sends the tick to the general path)
-        total = now_s + t_act + temp + sum(q) + sum(qd) + sum(qms) + sum(refs) + ti
-        if to_int is not None:
-            t = inp.interaction_t_s
-            if not abs(now_s - t) <= to_int:
-                return None
-            total += t
-        if to_imu is not None:
-            t_opt = inp.imu_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to_imu:
-                return None
-            total += t_opt
-        if to_foot is not None:
-            t_opt = inp.foot_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to_foot:
-                return None
-            total += t_opt
+        stamps = mon.sensor_stamps_if_fresh(now_s, inp.interaction_t_s, inp.imu_t_s,
+                                            inp.foot_t_s)
+        if stamps != stamps:
+            return None
+        total = now_s + t_act + temp + sum(q) + sum(qd) + sum(qms) + sum(refs) + ti + stamps
         if not total - total == 0.0:
             return None
         # ---- TrackingController._step: the torque box (tau_limit = the ACTIVE tau_max)
@@ -329,14 +317,8 @@ class SafeController:
         tau = lo if tau < lo else (hi if tau > hi else tau)
         # ---- commit the controller's state (as _step does; its scratch lists are
         # rewritten by the next general tick before they are read)
-        st = tc.stats
-        st.ticks += 1
-        st.solved += 1
-        counts = st.status_counts
-        counts["closed_form"] = counts.get("closed_form", 0) + 1
-        tc.last_ok = True
-        tc.last_fallback = False
-        tc.last_status = "closed_form"
+        tc.stats.ticks += 1
+        tc._note_solved("closed_form")
         tc._out[0] = raw
         tc._last[0] = tau
         # ---- SafetyMonitor.step with no condition, ACTIVE: clip into the limits

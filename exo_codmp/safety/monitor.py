@@ -279,6 +279,31 @@ class SafetyMonitor:
         return (0.0,) * self.n
 
     # ------------------------------------------------------------------ the tick
+    def sensor_stamps_if_fresh(self, now_s: float, interaction_t_s: float,
+                               imu_t_s: float | None, foot_t_s: float | None) -> float:
+        """The sum of the stamps of the sensors that have a timeout, if each is within it
+        (0.0 when none has one); NaN if any is stale or missing. The freshness rule of
+        :meth:`_all_clear`, shared with the controller's fast path
+        (:meth:`exo_codmp.control.safe.SafeController._step_fast`). Written so that NaN
+        fails every comparison."""
+        total = 0.0
+        to = self._to_int
+        if to is not None:
+            if not abs(now_s - interaction_t_s) <= to:
+                return math.nan
+            total += interaction_t_s
+        to = self._to_imu
+        if to is not None:
+            if imu_t_s is None or not abs(now_s - imu_t_s) <= to:
+                return math.nan
+            total += imu_t_s
+        to = self._to_foot
+        if to is not None:
+            if foot_t_s is None or not abs(now_s - foot_t_s) <= to:
+                return math.nan
+            total += foot_t_s
+        return total
+
     def _all_clear(self, now_s: float, inp: SafetyInputs) -> bool:
         """True only if no fault condition holds (the common tick, checked in one pass of
         comparisons); False means "look closely" (:meth:`_conditions` names the reasons).
@@ -300,26 +325,12 @@ class SafetyMonitor:
         temp = inp.actuator_temperature_c
         if not temp <= self._temp_max:
             return False
+        stamps = self.sensor_stamps_if_fresh(now_s, inp.interaction_t_s, inp.imu_t_s,
+                                             inp.foot_t_s)
+        if stamps != stamps:
+            return False
         total = now_s + inp.actuator_t_s + temp + sum(q) + sum(qd) + sum(ti) + sum(req)
-        total += sum(inp.other)
-        to = self._to_int
-        if to is not None:
-            t = inp.interaction_t_s
-            if not abs(now_s - t) <= to:
-                return False
-            total += t
-        to = self._to_imu
-        if to is not None:
-            t_opt = inp.imu_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to:
-                return False
-            total += t_opt
-        to = self._to_foot
-        if to is not None:
-            t_opt = inp.foot_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to:
-                return False
-            total += t_opt
+        total += sum(inp.other) + stamps
         if not total - total == 0.0:
             return False
         qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max

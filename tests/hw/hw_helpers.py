@@ -29,6 +29,7 @@ from exo_codmp.hw import (
     SpecialCommand,
     SpecialKind,
     command_id,
+    list_profiles,
     load_actuator_profile,
     load_sensor_profile,
     make_reply,
@@ -45,6 +46,12 @@ KP_FAULT = 126.0  # error code 1 and 90 degC
 KP_GAP = 127.0  # sensor counter skips 2 frames
 
 SUITE_PROFILE = "ak80-9_mit_v2"
+
+#: Every bundled profile by name, and loaded: what the codec and DBC tests run over.
+ACTUATORS = [i.name for i in list_profiles() if i.kind == "actuator"]
+SENSORS = [i.name for i in list_profiles() if i.kind == "sensor"]
+ACTUATOR_PROFILES = {n: load_actuator_profile(n) for n in ACTUATORS}
+SENSOR_PROFILES = {n: load_sensor_profile(n) for n in SENSORS}
 
 
 class FlakyBus(can.BusABC):

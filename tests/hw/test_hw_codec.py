@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pytest
 from hw_golden import command_cases, compute, reply_cases, sensor_cases
+from hw_helpers import ACTUATOR_PROFILES as _ACT
+from hw_helpers import ACTUATORS, SENSORS
+from hw_helpers import SENSOR_PROFILES as _SEN
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -37,10 +40,6 @@ from exo_codmp.hw import (
 )
 from exo_codmp.hw.codec import float_to_uint, lsb, uint_to_float
 
-ACTUATORS = [i.name for i in list_profiles() if i.kind == "actuator"]
-SENSORS = [i.name for i in list_profiles() if i.kind == "sensor"]
-_ACT = {n: load_actuator_profile(n) for n in ACTUATORS}
-_SEN = {n: load_sensor_profile(n) for n in SENSORS}
 _COMPUTED = compute()
 
 

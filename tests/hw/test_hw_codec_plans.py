@@ -10,25 +10,20 @@ from dataclasses import replace
 
 import hw_codec_reference as ref
 import pytest
+from hw_helpers import ACTUATOR_PROFILES as _ACT
+from hw_helpers import ACTUATORS, SENSORS
+from hw_helpers import SENSOR_PROFILES as _SEN
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exo_codmp.hw import (
     CommandRangeError,
     FrameError,
-    list_profiles,
-    load_actuator_profile,
-    load_sensor_profile,
     make_command,
     parse_reply,
     parse_sensor_frame,
 )
 from exo_codmp.hw.codec import SPECIAL_PAYLOADS, float_to_uint, uint_encoder
-
-ACTUATORS = [i.name for i in list_profiles() if i.kind == "actuator"]
-SENSORS = [i.name for i in list_profiles() if i.kind == "sensor"]
-_ACT = {n: load_actuator_profile(n) for n in ACTUATORS}
-_SEN = {n: load_sensor_profile(n) for n in SENSORS}
 
 _ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                        st.floats(-500.0, 500.0), st.integers(-600, 600))

@@ -9,6 +9,7 @@ from pathlib import Path
 import cantools
 import numpy as np
 import pytest
+from hw_helpers import ACTUATORS, SENSORS
 
 from exo_codmp.hw import (
     MotorCommand,
@@ -25,8 +26,6 @@ from exo_codmp.hw import (
 from exo_codmp.hw.codec import lsb
 from exo_codmp.hw.dbc import profile_to_dbc
 
-ACTUATORS = [i.name for i in list_profiles() if i.kind == "actuator"]
-SENSORS = [i.name for i in list_profiles() if i.kind == "sensor"]
 N = 200
 
 
