@@ -184,8 +184,9 @@ class Bench:
                     raise InputError(f"sensor {emu.role!r} has no signal {sig!r} (has: "
                                      f"{', '.join(emu.signal_names)})",
                                      source=self.scenario.source, key=f"{key}.signal")
-            if f.kind == "wrong_dlc" and f.params["target"] not in ("actuator", *roles):
-                raise InputError(f"unknown target {f.params['target']!r}",
+            target = f.params.get("target")
+            if f.kind == "wrong_dlc" and target != "actuator" and target not in roles:
+                raise InputError(f"unknown target {target!r}",
                                  source=self.scenario.source, key=f"{key}.target")
 
     # -- lifecycle ---------------------------------------------------------------------------

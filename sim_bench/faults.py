@@ -38,6 +38,7 @@ from typing import Any
 
 import can
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 
@@ -81,6 +82,7 @@ FAULT_KINDS: dict[str, dict[str, tuple[type | tuple[type, ...], Any]]] = {
 }
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(frozen=True)
 class FaultSpec:
     """One fault on the window ``[start_s, end_s)``; ``params`` per :data:`FAULT_KINDS`."""

@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass
 
 import can
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 from exo_codmp.hw.codec import (
@@ -66,6 +67,7 @@ _FILTER_KEEP = 0.9
 ERROR_OVER_TEMPERATURE = 1
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(frozen=True)
 class FirmwareParams:
     """Physical parameters the profile does not carry (assumed values; docs/bench.md)."""

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 
@@ -42,6 +43,7 @@ __all__ = ["G", "LegPlant", "PlantParams", "PlantState", "Segment", "segments_fr
 G = 9.81
 
 
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class Segment:
     """One rigid segment: mass (kg), length (m), COM distance from the proximal joint (m) and
@@ -90,6 +92,7 @@ def segments_from_winter(height_m: float, mass_kg: float) -> tuple[Segment, Segm
     return out[0], out[1], out[2]
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(frozen=True)
 class PlantParams:
     """Parameters of the leg, the exoskeleton link, the cuff and the actuator output.

@@ -188,7 +188,7 @@ class SensorEmulator:
         for name, a, b, signed, scale, offset, lo, hi, is_counter, _ in self._layout:
             x = values[name]
             if is_counter:
-                x = int(x) % (1 << (8 * (b - a)))
+                x = float(int(x) % (1 << (8 * (b - a))))  # kept a float: exact, <= 32 bits
             raw = round((x - offset) / scale)
             raw = lo if raw < lo else hi if raw > hi else raw
             data[a:b] = int(raw).to_bytes(b - a, order, signed=signed)

@@ -106,9 +106,10 @@ _POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:13] == 
 _channels_lock = threading.Lock()
 
 
-def _message_by_keyword(timestamp: float, arbitration_id: int, is_extended_id: bool,
-                        is_remote_frame: bool, is_error_frame: bool, channel: Any, dlc: int,
-                        data: bytes) -> can.Message:  # pragma: no cover - another python-can
+def _message_by_keyword(  # pragma: no cover - another python-can
+        timestamp: float, arbitration_id: int, is_extended_id: bool, is_remote_frame: bool,
+        is_error_frame: bool, channel: Any, dlc: int | None,
+        data: bytes | bytearray | None) -> can.Message:
     return can.Message(timestamp=timestamp, arbitration_id=arbitration_id,
                        is_extended_id=is_extended_id, is_remote_frame=is_remote_frame,
                        is_error_frame=is_error_frame, channel=channel, dlc=dlc, data=data)
@@ -123,8 +124,8 @@ _new_object = object.__new__
 
 
 def _message_direct(timestamp: float, arbitration_id: int, is_extended_id: bool,
-                    is_remote_frame: bool, is_error_frame: bool, channel: Any, dlc: int,
-                    data: bytes) -> can.Message:
+                    is_remote_frame: bool, is_error_frame: bool, channel: Any, dlc: int | None,
+                    data: bytes | bytearray | None) -> can.Message:
     """``can.Message(timestamp, arbitration_id, is_extended_id, is_remote_frame,
     is_error_frame, channel, dlc, data)``: the same object, every slot set to what
     ``__init__`` sets (``is_fd``/``bitrate_switch``/``error_state_indicator`` False, ``is_rx``
@@ -152,7 +153,8 @@ def _message_direct(timestamp: float, arbitration_id: int, is_extended_id: bool,
 #: channel, dlc, data)``: a ``can.Message`` with exactly the fields the constructor gives it,
 #: built slot by slot where python-can 4.x's slots are known (:func:`_message_direct`), else
 #: ``can.Message`` called by position (half the cost of the keyword call) or by keyword.
-message: Callable[[float, int, bool, bool, bool, Any, int, bytes], can.Message] = (
+message: Callable[[float, int, bool, bool, bool, Any, int | None, bytes | bytearray | None],
+                  can.Message] = (
     _message_direct if _DIRECT else can.Message if _POSITIONAL else _message_by_keyword)
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import can
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import HardwareError, InputError
 from exo_codmp.hw.codec import Frame
@@ -58,6 +59,7 @@ CAN_ERR_BUSOFF = 0x00000040
 CAN_ERR_RESTARTED = 0x00000100
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 class BusError(HardwareError):
     """A bus operation failed (send refused, bus-off, interface gone)."""
 
@@ -261,7 +263,7 @@ class CanNode:
         self._tx_ids: set[tuple[int, bool]] = set()
         self._events: deque[HwEvent] = deque(maxlen=max_events)
         self._lock = threading.RLock()
-        self._thread: threading.Thread | None = None
+        self._reader_thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._failure: BaseException | None = None
         self._closed = False
@@ -426,7 +428,7 @@ class CanNode:
             The bus failed to receive (after counting it), or the node runs a reader thread,
             or a :meth:`prefetch` since the last poll failed (its error, raised here once).
         """
-        if self._thread is not None:
+        if self._reader_thread is not None:
             raise BusError("poll() while the reader thread runs; use check()")
         deferred = self._deferred
         if deferred is not None:
@@ -486,7 +488,7 @@ class CanNode:
         receives nothing more. A no-op while a reader thread runs or after :meth:`close`.
         Returns the number of frames taken off the bus.
         """
-        if self._thread is not None or self._deferred is not None or self._closed:
+        if self._reader_thread is not None or self._deferred is not None or self._closed:
             return 0
         try:
             return self.poll(now_s, max_frames)
@@ -534,12 +536,12 @@ class CanNode:
     # -- threaded mode -------------------------------------------------------------
     def start(self, clock: Callable[[], float], *, recv_timeout_s: float = 0.01) -> None:
         """Start the reader thread; ``clock()`` stamps frames (e.g. ``MonotonicClock().now``)."""
-        if self._thread is not None:
+        if self._reader_thread is not None:
             raise BusError("reader thread already running")
         self._stop.clear()
         t = threading.Thread(target=self._reader, args=(clock, recv_timeout_s),
                              name="exo_codmp-can-reader", daemon=True)
-        self._thread = t
+        self._reader_thread = t
         t.start()
 
     def _reader(self, clock: Callable[[], float], recv_timeout_s: float) -> None:
@@ -578,16 +580,16 @@ class CanNode:
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self._reader_thread is not None and self._reader_thread.is_alive()
 
     def stop(self, timeout_s: float = 1.0) -> None:
         """Stop the reader thread (no-op if not running)."""
-        t = self._thread
+        t = self._reader_thread
         if t is None:
             return
         self._stop.set()
         t.join(timeout_s)
-        self._thread = None
+        self._reader_thread = None
 
     # -- lifetime ------------------------------------------------------------------
     def close(self) -> None:

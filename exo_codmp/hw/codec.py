@@ -662,7 +662,7 @@ def make_sensor_frame(profile: SensorProfile, **values: float) -> Frame:
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
             raise CommandRangeError(f"must be a finite number, got {x!r}", key=s.name)
         if s.name == profile.counter_signal:
-            x = int(x) % (1 << s.bits)
+            x = float(int(x) % (1 << s.bits))  # kept a float: exact, bits <= 32
         elif not s.min <= x <= s.max:
             raise CommandRangeError(f"{x:g} outside [{s.min:g}, {s.max:g}] {s.unit}",
                                     key=s.name)

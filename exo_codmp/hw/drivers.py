@@ -16,6 +16,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import can
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import ExoCodmpError, InputError
 from exo_codmp.hw.bus import CanNode
@@ -54,6 +55,7 @@ _POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:9] == [
     "channel", "dlc", "data"]
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 class DriverStateError(ExoCodmpError, RuntimeError):
     """A driver call that its state forbids (e.g. a command before enter_motor_mode)."""
 
@@ -153,7 +155,7 @@ class ActuatorDriver:
         self.latest: tuple[int, float, float, float, float | None, float | None,
                            int | None, str | None, float, float | None] | None = None
         self._state: ActuatorState | None = None
-        self._state_src: tuple[object, ...] | None = None
+        self._state_src: object = None
         self.motor_mode = False
         self.error_code: int | None = None
         self.over_temperature = False
@@ -178,9 +180,11 @@ class ActuatorDriver:
         rec = self.latest
         if rec is None:
             return None
-        if self._state_src is not rec:
+        # compared and kept as self.latest itself: the narrowed local ``rec`` may be a copy
+        # (the compiled core unpacks a fixed-size tuple), which would defeat the cache
+        if self._state_src is not self.latest:
             self._state = ActuatorState(*rec)
-            self._state_src = rec
+            self._state_src = self.latest
         return self._state
 
     # -- FrameHandler --------------------------------------------------------------
@@ -412,6 +416,7 @@ class SensorState:
     rx_time_s: float
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass
 class SensorCounters:
     frames: int = 0
@@ -434,7 +439,7 @@ class SensorDriver:
         #: as an object, built when asked for
         self.latest: tuple[tuple[float, ...], frozenset[str], int | None, float] | None = None
         self._state: SensorState | None = None
-        self._state_src: tuple[object, ...] | None = None
+        self._state_src: object = None
         self._events = _EventQueue(max_events)
         self._counter_mod = (1 << profile.signal(profile.counter_signal).bits
                              if profile.counter_signal is not None else 0)
@@ -451,10 +456,10 @@ class SensorDriver:
         rec = self.latest
         if rec is None:
             return None
-        if self._state_src is not rec:
+        if self._state_src is not self.latest:  # self.latest itself: see ActuatorDriver.state
             self._state = SensorState(dict(zip(self.value_names, rec[0], strict=True)),
                                       rec[1], rec[2], rec[3])
-            self._state_src = rec
+            self._state_src = self.latest
         return self._state
 
     def value_index(self, name: str) -> int:

@@ -46,6 +46,7 @@ the new weights are installed at heel strikes only, so the reference never jumps
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,70 @@ class StrideMeanClock(GaitClock):
         if len(st) > self.window:
             del st[0]
         self.period_s = sum(st) / len(st)
+
+
+def _bad(key: str, message: str) -> InputError:
+    return InputError(message, key=f"reference.{key}")
+
+
+def _number(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def check_options(options: Mapping[str, Any]) -> None:
+    """Check the :class:`CoDMPReference` options present in ``options`` (a reference table of
+    a config, or the constructor's arguments): InputError naming ``reference.<key>``.
+
+    :meth:`CoDMPReference.from_model_file` calls it before the constructor, so that in the
+    compiled core (whose constructor checks argument types itself, with a TypeError) a bad
+    value in a config still names its key."""
+    o = options
+    for key in ("lever_arm_m", "e_max_n", "spike_gate_n", "spike_hold_s", "memory_cycles",
+                "cuff_stiffness_nm_rad"):
+        if key in o:
+            v = o[key]
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise _bad(key, f"must be a finite number > 0, got {v!r}")
+    if "coupling_sign" in o and o["coupling_sign"] not in (1, -1):
+        raise _bad("coupling_sign", "must be 1 or -1")
+    if "interaction_sign" in o and o["interaction_sign"] not in (1, -1, 1.0, -1.0):
+        raise _bad("interaction_sign", "must be 1 or -1")
+    if "phase_gain" in o and not (_number(o["phase_gain"]) and o["phase_gain"] >= 0):
+        raise _bad("phase_gain", "must be >= 0")
+    if "stride_window" in o:
+        v = o["stride_window"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 8:
+            raise _bad("stride_window", f"must be an integer in 1..8, got {v!r}")
+    for key in ("thigh_phase", "ilc_cadence_scaled"):
+        if key in o and not isinstance(o[key], bool):
+            raise _bad(key, f"must be true or false, got {o[key]!r}")
+    if "thigh_phase_gain" in o:
+        v = o["thigh_phase_gain"]
+        if not (_number(v) and v >= 0):
+            raise _bad("thigh_phase_gain", f"must be a finite number >= 0, got {v!r}")
+    v = o.get("ilc_transient_change")
+    if v is not None and not (_number(v) and v > 0):
+        raise _bad("ilc_transient_change", f"must be a number > 0 or absent, got {v!r}")
+    if "thigh_phase_max_dev" in o:
+        v = o["thigh_phase_max_dev"]
+        if not (_number(v) and 0.0 < v <= 0.5):
+            raise _bad("thigh_phase_max_dev",
+                       f"must be a fraction of the cycle in (0, 0.5], got {v!r}")
+    v = o.get("forcing_table")
+    if isinstance(v, str) and v != "auto":
+        raise _bad("forcing_table", f"must be a number of points, \"auto\" or absent, got {v!r}")
+    for name in ("Q", "L", "c", "bound"):
+        v = o.get(f"ilc_{name}")
+        if v is not None and not (_number(v) and v >= 0 and (name != "Q" or v <= 1.0)):
+            raise _bad(f"ilc_{name}", f"must be a finite number >= 0"
+                                      f"{' and <= 1' if name == 'Q' else ''}, got {v!r}")
+    v = o.get("thigh_options")
+    if v is not None and not isinstance(v, dict):
+        raise _bad("thigh_options", "must be a table of ThighPhaseEstimator options")
+    if "ilc_cadence_power" in o:
+        v = o["ilc_cadence_power"]
+        if not (_number(v) and 0.0 <= v <= 3.0):
+            raise _bad("ilc_cadence_power", f"must be a number in [0, 3], got {v!r}")
 
 
 class CoDMPReference:
@@ -210,46 +275,21 @@ class CoDMPReference:
 
         if not getattr(dmp, "fitted", False):
             raise InputError("the DMP is not fitted", key="reference.model")
-        for key, v in (("lever_arm_m", lever_arm_m), ("e_max_n", e_max_n),
-                       ("spike_gate_n", spike_gate_n), ("spike_hold_s", spike_hold_s),
-                       ("memory_cycles", memory_cycles),
-                       ("cuff_stiffness_nm_rad", cuff_stiffness_nm_rad)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"must be a finite number > 0, got {v!r}", key=f"reference.{key}")
-        if coupling_sign not in (1, -1):
-            raise InputError("must be 1 or -1", key="reference.coupling_sign")
-        if interaction_sign not in (1, -1, 1.0, -1.0):
-            raise InputError("must be 1 or -1", key="reference.interaction_sign")
-        if not (math.isfinite(phase_gain) and phase_gain >= 0):
-            raise InputError("must be >= 0", key="reference.phase_gain")
-        if isinstance(stride_window, bool) or not isinstance(stride_window, int) or not (
-                1 <= stride_window <= 8):
-            raise InputError(f"must be an integer in 1..8, got {stride_window!r}",
-                             key="reference.stride_window")
-        if not isinstance(thigh_phase, bool):
-            raise InputError(f"must be true or false, got {thigh_phase!r}",
-                             key="reference.thigh_phase")
-        if isinstance(thigh_phase_gain, bool) or not isinstance(thigh_phase_gain, (int, float)) \
-                or not (math.isfinite(thigh_phase_gain) and thigh_phase_gain >= 0):
-            raise InputError(f"must be a finite number >= 0, got {thigh_phase_gain!r}",
-                             key="reference.thigh_phase_gain")
-        if ilc_transient_change is not None and (
-                isinstance(ilc_transient_change, bool)
-                or not isinstance(ilc_transient_change, (int, float))
-                or not (math.isfinite(ilc_transient_change) and ilc_transient_change > 0)):
-            raise InputError(f"must be a number > 0 or absent, got {ilc_transient_change!r}",
-                             key="reference.ilc_transient_change")
-        if isinstance(thigh_phase_max_dev, bool) or not isinstance(
-                thigh_phase_max_dev, (int, float)) or not 0.0 < thigh_phase_max_dev <= 0.5:
-            raise InputError(f"must be a fraction of the cycle in (0, 0.5], got "
-                             f"{thigh_phase_max_dev!r}", key="reference.thigh_phase_max_dev")
+        check_options({
+            "lever_arm_m": lever_arm_m, "e_max_n": e_max_n, "spike_gate_n": spike_gate_n,
+            "spike_hold_s": spike_hold_s, "memory_cycles": memory_cycles,
+            "cuff_stiffness_nm_rad": cuff_stiffness_nm_rad, "coupling_sign": coupling_sign,
+            "interaction_sign": interaction_sign, "phase_gain": phase_gain,
+            "stride_window": stride_window, "thigh_phase": thigh_phase,
+            "thigh_phase_gain": thigh_phase_gain, "ilc_transient_change": ilc_transient_change,
+            "thigh_phase_max_dev": thigh_phase_max_dev, "forcing_table": forcing_table,
+            "ilc_Q": ilc_Q, "ilc_L": ilc_L, "ilc_c": ilc_c, "ilc_bound": ilc_bound,
+            "thigh_options": thigh_options, "ilc_cadence_scaled": ilc_cadence_scaled,
+            "ilc_cadence_power": ilc_cadence_power})
         self.dmp = dmp
         if forcing_table == "auto":
             # a table rebuild costs ~1 ms: not at every heel strike of the online regression
             forcing_table = None if online_regression else 4096
-        if isinstance(forcing_table, str):
-            raise InputError(f"must be a number of points, \"auto\" or absent, got "
-                             f"{forcing_table!r}", key="reference.forcing_table")
         try:
             dmp.use_forcing_table(forcing_table)
         except InputError as err:
@@ -258,14 +298,8 @@ class CoDMPReference:
         gains: tuple[tuple[str, float | None], ...] = (
             ("Q", ilc_Q), ("L", ilc_L), ("c", ilc_c), ("bound", ilc_bound))
         for name, val in gains:
-            if val is None:
-                continue
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
-                    math.isfinite(val) and val >= 0 and (name != "Q" or val <= 1.0)):
-                raise InputError(f"must be a finite number >= 0"
-                                 f"{' and <= 1' if name == 'Q' else ''}, got {val!r}",
-                                 key=f"reference.ilc_{name}")
-            setattr(self.ilc, name, float(val))
+            if val is not None:
+                setattr(self.ilc, name, float(val))
         if self.ilc.bound is not None:
             self.ilc.feedforward = np.clip(self.ilc.feedforward, -self.ilc.bound,
                                            self.ilc.bound)
@@ -284,9 +318,6 @@ class CoDMPReference:
         self.gait = StrideMeanClock(
             float(period_s) if period_s is not None else self.model_period_s,
             window=self.stride_window)
-        if thigh_options is not None and not isinstance(thigh_options, dict):
-            raise InputError("must be a table of ThighPhaseEstimator options",
-                             key="reference.thigh_options")
         try:
             self.thigh: ThighPhaseEstimator | None = (
                 ThighPhaseEstimator(**(thigh_options or {})) if thigh_phase else None)
@@ -300,13 +331,6 @@ class CoDMPReference:
         self.ilc_transient_change = (None if ilc_transient_change is None
                                      else float(ilc_transient_change))
         self.ilc_weight_last = 1.0
-        if not isinstance(ilc_cadence_scaled, bool):
-            raise InputError(f"must be true or false, got {ilc_cadence_scaled!r}",
-                             key="reference.ilc_cadence_scaled")
-        if isinstance(ilc_cadence_power, bool) or not isinstance(
-                ilc_cadence_power, (int, float)) or not 0.0 <= ilc_cadence_power <= 3.0:
-            raise InputError(f"must be a number in [0, 3], got {ilc_cadence_power!r}",
-                             key="reference.ilc_cadence_power")
         self.ilc_cadence_scaled = ilc_cadence_scaled
         self.ilc_cadence_power = float(ilc_cadence_power)
         self.cadence_coef = 0.0  # N: the learned coefficient of the cadence-scaled shape
@@ -360,6 +384,7 @@ class CoDMPReference:
         ilc = fp.ilc
         if ilc is None:
             ilc = PhaseILC(**{k: learner[k] for k in ("Q", "L", "c") if k in learner})
+        check_options(options)  # before the typed constructor: each bad value names its key
         options.setdefault("coupling_sign", part.coupling_sign)
         options.setdefault("c1", float(learner.get("c1", 1.0)))
         options.setdefault("c2", float(learner.get("c2", 0.0)))

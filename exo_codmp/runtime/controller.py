@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import HardwareError, InputError
 from exo_codmp.runtime.recorder import SessionRecorder
@@ -72,6 +73,7 @@ _REENABLE_FAULTS = frozenset({"stale_actuator", "actuator_error"})
 _SAFETY_CODE = {"disabled": 0, "enabling": 1, "active": 2, "safe_stop": 3, "fault": 4}
 
 
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class RecoveryConfig:
     """What happens after a latched fault (default: nothing automatic)."""
@@ -104,6 +106,7 @@ class _Phase:
     detail: str = ""
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass
 class ControllerCounters:
     ticks: int = 0

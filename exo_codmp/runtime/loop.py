@@ -41,6 +41,7 @@ from types import FrameType
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.runtime.clock import Clock, MonotonicClock
 
@@ -190,6 +191,7 @@ class RealtimeReport:
         }
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(frozen=True)
 class LoopResult:
     """The outcome of :meth:`FixedRateLoop.run`."""
@@ -388,6 +390,13 @@ class FixedRateLoop:
     def stop_requested(self) -> bool:
         return self._stop_reason is not None
 
+    @property
+    def stop_reason(self) -> str | None:
+        """Why a stop was requested (the first reason given), or None."""
+        # read through here, not as ``self._stop_reason`` right after run() reset it: mypy
+        # (and with it the compiled core) would still take it for the None assigned there
+        return self._stop_reason
+
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         # Only a flag (and a count): the loop notices it at the next tick boundary; a stop
         # sequence may check ``signals_received > 1`` to cut itself short.
@@ -456,7 +465,7 @@ class FixedRateLoop:
                 self.request_stop(f"exception: {type(err).__name__}: {err}")
                 t_end = self.clock.now()
             wall_ticks = time.perf_counter() - wall0
-            reason = self._stop_reason or bound_reason
+            reason = self.stop_reason or bound_reason
             try:
                 # still with the signal handlers (a second signal only sets the flag again)
                 # and the real-time settings: the stop sequence keeps ticking

@@ -30,6 +30,8 @@ from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from typing import Any
 
+from mypy_extensions import mypyc_attr
+
 from exo_codmp.config import SafetyConfig
 from exo_codmp.errors import InputError
 
@@ -98,6 +100,7 @@ FAULT_REACTIONS: dict[FaultReason, Reaction] = {
 }
 
 
+@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(slots=True)
 class SafetyInputs:
     """One tick's inputs, filled in place by the caller (no allocation per tick).

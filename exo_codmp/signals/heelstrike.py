@@ -26,6 +26,7 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 from numpy.typing import ArrayLike, NDArray
 
 from exo_codmp.errors import InputError
@@ -33,6 +34,7 @@ from exo_codmp.errors import InputError
 __all__ = ["HeelStrikeConfig", "HeelStrikeDetector", "HeelStrikeState", "detect_heel_strikes"]
 
 
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class HeelStrikeConfig:
     """Thresholds and times of the heel-strike rule (module docstring).

@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import re
@@ -90,8 +91,8 @@ def _run(direct: bool, *, physics_dt_s: float = 1e-3, duration_s: float = 1.0,
                 ts = m.timestamp if m.timestamp < 1e6 else None  # the host's: wall clock
                 frames.append((ts, m.arbitration_id, m.is_error_frame, m.dlc, bytes(m.data)))
             truth.append(tuple(bench.truth()))
-        counters = {"link": vars(bench.link.counters).copy(),
-                    "firmware": vars(bench.actuator.counters).copy(),
+        counters = {"link": dataclasses.asdict(bench.link.counters),
+                    "firmware": dataclasses.asdict(bench.actuator.counters),
                     "sent": bench.frames_sent, "received": bench.frames_received,
                     "sensors": [(e.counter, e.frames, e.next_due_s) for e in bench.sensors]}
     return frames, truth, counters
@@ -356,6 +357,6 @@ def test_reply_to_is_on_frame(name: str, frames: list[bytes], p: float, v: float
         rb = b.on_frame(msg, 1e-3 * i)
         assert [(m.arbitration_id, bytes(m.data), m.timestamp) for m in rb] == (
             [] if ra is None else [(ra.arbitration_id, bytes(ra.data), ra.timestamp)])
-        assert vars(a.counters) == vars(b.counters)
+        assert dataclasses.asdict(a.counters) == dataclasses.asdict(b.counters)
         assert (a.p_des, a.v_des, a.kp, a.kd, a.t_ff, a.motor_mode, a.tau_nm) == (
             b.p_des, b.v_des, b.kp, b.kd, b.t_ff, b.motor_mode, b.tau_nm)

@@ -67,8 +67,7 @@ FIELDS = ["q", "qd", "qdd_measured", "q_ref", "qd_ref", "qdd_ref", "interaction_
 @given(name=st.sampled_from(FIELDS), index=st.integers(0, 1),
        value=st.sampled_from([math.nan, math.inf, -math.inf]))
 def test_non_finite_input_is_a_fault_not_a_torque(name: str, index: int, value: float) -> None:
-    ctrl = _active()
-    inp, q, qd, k = ctrl._test_state  # type: ignore[attr-defined]
+    ctrl, (inp, q, qd, k) = _active()
     t = fill(inp, k, q, qd)
     target = getattr(inp, name)
     if isinstance(target, np.ndarray):
@@ -85,21 +84,20 @@ def test_non_finite_input_is_a_fault_not_a_torque(name: str, index: int, value: 
 _ACTIVE: dict[str, tuple] = {}
 
 
-def _active() -> SafeController:
-    """A controller in ACTIVE after a short gait run (rebuilt from scratch each time)."""
+def _active() -> tuple[SafeController, tuple]:  # type: ignore[type-arg]
+    """A controller in ACTIVE after a short gait run (rebuilt from scratch each time), and
+    its ``(inputs, q, qd, k)``."""
     ctrl = SafeController(MODEL, ControllerConfig(), SafetyConfig(enable_ramp_s=0.05))
     inp, q, qd, _, k = run_active(ctrl, 80)
     assert ctrl.monitor.state is SafetyState.ACTIVE
-    ctrl._test_state = (inp, q, qd, k)  # type: ignore[attr-defined]
-    return ctrl
+    return ctrl, (inp, q, qd, k)
 
 
 @given(values=st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                                  st.sampled_from([1e300, -1e300, 1e9])),
                        min_size=10, max_size=10))
 def test_any_input_keeps_the_command_within_limits(values: list[float]) -> None:
-    ctrl = _active()
-    inp, q, qd, k = ctrl._test_state  # type: ignore[attr-defined]
+    ctrl, (inp, q, qd, k) = _active()
     prev = ctrl.monitor.command_nm[0]
     t = fill(inp, k, q, qd)
     inp.q[:] = values[0:2]
@@ -133,8 +131,7 @@ def test_solver_failure_streak_faults() -> None:
 
 
 def test_stale_imu_and_operator_stop_through_the_full_step() -> None:
-    ctrl = _active()
-    inp, q, qd, k = ctrl._test_state  # type: ignore[attr-defined]
+    ctrl, (inp, q, qd, k) = _active()
     t = fill(inp, k, q, qd)
     inp.imu_t_s = t - 1.0
     ctrl.step(t, inp)

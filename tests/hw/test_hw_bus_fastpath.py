@@ -5,6 +5,8 @@ reply id and a failing handler; the per-poll bus-state check still reports an ER
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -65,6 +67,13 @@ def _frames() -> list[can.Message]:
     return out
 
 
+def _plain(counters: Any) -> dict[str, Any]:
+    """A counters dataclass as a dict, NaN as a string (NaN != NaN unless it is the same
+    object, which the compiled core's float fields are not)."""
+    return {k: "nan" if isinstance(v, float) and math.isnan(v) else v
+            for k, v in dataclasses.asdict(counters).items()}
+
+
 def _run(channel: str, listeners: list[can.Listener]) -> dict[str, Any]:
     host = can.Bus(interface="virtual", channel=channel)
     dev = can.Bus(interface="virtual", channel=channel)
@@ -82,10 +91,10 @@ def _run(channel: str, listeners: list[can.Listener]) -> dict[str, Any]:
                 node.poll(0.001 * i)
         n_last = node.poll(1.0)
         out = {
-            "node": node.counters,
-            "a1": (a1.counters, a1.latest, [e.kind for e in a1.drain_events()]),
-            "a2": (a2.counters, a2.latest, [e.kind for e in a2.drain_events()]),
-            "tq": (tq.counters, tq.latest, [e.kind for e in tq.drain_events()]),
+            "node": _plain(node.counters),
+            "a1": (_plain(a1.counters), a1.latest, [e.kind for e in a1.drain_events()]),
+            "a2": (_plain(a2.counters), a2.latest, [e.kind for e in a2.drain_events()]),
+            "tq": (_plain(tq.counters), tq.latest, [e.kind for e in tq.drain_events()]),
             "events": [(e.kind, e.source) for e in node.drain_events()],
             "boom": boom.calls,
             "last": n_last,
@@ -109,14 +118,14 @@ def test_fast_path_equals_dispatch(vchannel: str) -> None:
     # the listener saw every received data frame (dispatch gives it no error/remote frame)
     assert len(heard) == len(_frames()) - 2
     c = fast["node"]
-    assert c.rx_frames == len(_frames()) and c.unknown_id == 1
-    assert c.error_frames == 1 and c.remote_frames == 1 and c.handler_errors == 1
+    assert c["rx_frames"] == len(_frames()) and c["unknown_id"] == 1
+    assert c["error_frames"] == 1 and c["remote_frames"] == 1 and c["handler_errors"] == 1
     assert fast["boom"] == 1
     assert (EventKind.HANDLER_FAILED, "exploding") in fast["events"]
-    assert fast["a1"][0].replies == 6 and fast["a2"][0].replies == 6
+    assert fast["a1"][0]["replies"] == 6 and fast["a2"][0]["replies"] == 6
     assert fast["a1"][1][0] == 1 and fast["a2"][1][0] == 2
     tq_counters, tq_latest, tq_events = fast["tq"]
-    assert tq_counters.malformed == 1 and tq_counters.counter_gaps == 2  # 2->5, 5->4
+    assert tq_counters["malformed"] == 1 and tq_counters["counter_gaps"] == 2  # 2->5, 5->4
     assert EventKind.MALFORMED_FRAME in tq_events and EventKind.COUNTER_GAP in tq_events
     assert tq_latest[0][0] == pytest.approx(-1.0, abs=0.01)
 

@@ -3,6 +3,7 @@ clamp/refuse, special frames, axis direction, round trips within 1 LSB (every co
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import replace
@@ -407,6 +408,6 @@ def test_any_bytes_decode_or_raise_frame_error(data: bytes, arb: int, which: str
             out = fn()
         except FrameError:
             continue
-        values = [v for v in vars(out).values() if isinstance(v, float)]
+        values = [v for v in dataclasses.asdict(out).values() if isinstance(v, float)]
         values += list(getattr(out, "values", {}).values())
         assert all(math.isfinite(v) for v in values)

@@ -238,7 +238,9 @@ def test_send_raising_full_queue_is_a_typed_error(vchannel: str) -> None:
     with pytest.raises(BusError):
         act.set_zero(0.0)
     assert not act.in_blackout(0.5)  # a zero frame that was never sent starts no blackout
-    assert isinstance(ei.value.__cause__, can.CanOperationError)
+    # the bus's own error travels with ours: as the cause (``raise ... from``), or in the
+    # compiled core, which does not set causes, as the context
+    assert isinstance(ei.value.__cause__ or ei.value.__context__, can.CanOperationError)
     assert not act.motor_mode and node.counters.tx_errors == 2
     node.send_errors = "count"
     assert act.enter_motor_mode(0.001) is False

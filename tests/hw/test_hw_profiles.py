@@ -4,6 +4,7 @@ a one-line message naming the file and the key; lookup by path, by name, by env 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import importlib
 import sys
 from collections.abc import Callable
@@ -50,7 +51,8 @@ def test_lookup_by_name_path_and_env(tmp_path: Path, profiles_dir: Path,
                                      monkeypatch: pytest.MonkeyPatch) -> None:
     by_name = load_actuator_profile("ak80-9_mit_v2")
     by_path = load_actuator_profile(profiles_dir / "ak80-9_mit_v2.toml")
-    assert by_name == by_path
+    # the same profile; from a non-editable install, by name finds the installed copy
+    assert dataclasses.replace(by_name, path=by_path.path) == by_path
     assert profiles_dir.resolve() in [p.resolve() for p in profile_search_path()]
     data = _good(profiles_dir, "ak80-9_mit_v2")
     data["name"] = "my_knee"
