@@ -72,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
               f"faults {[f['reason'] for f in s['faults_detected']][:3]}  "
               f"safe-stop {s['safe_stop_latency_ms']}  final {s['final_state']}  "
               f"steal {s['steal_pct']} %  "
+              f"{'compiled' if s['compiled_core'] else 'interpreted'}  "
               f"{'OK' if not bad else 'FAIL ' + ','.join(bad)}", flush=True)
     for s in results:
         lat = s["tick_latency_us"]

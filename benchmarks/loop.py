@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from _host import StealMeter
 
+from exo_codmp.build_info import compiled_core
 from exo_codmp.runtime.clock import MonotonicClock
 from exo_codmp.runtime.loop import FixedRateLoop, TickStats, gc_frozen, realtime_priority
 
@@ -207,6 +208,7 @@ def _row(name: str, stats: TickStats, steal_pct: float | None) -> dict[str, Any]
         "periods": s["periods"],
         "stalls_over_10ms": stalls_over(stats),
         "steal_pct": steal_pct,
+        "compiled_core": compiled_core(),
     }
 
 

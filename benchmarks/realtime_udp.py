@@ -76,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                "faults_detected": s["faults_detected"], "final_state": s["final_state"],
                "frames_sent": s["frames_sent"], "frames_received": s["frames_received"],
                "sched_fifo": s["realtime"]["sched_fifo"], "steal_pct": steal.percent,
+               "compiled_core": s["compiled_core"],
                "meets_miss_target": s["miss_rate"] <= 0.005,
                "meets_p99_target": lat["p99"] <= 500}
         rows.append(row)

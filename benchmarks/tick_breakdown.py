@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 
 import sim_bench.cli_bench as cli_bench
+from exo_codmp.build_info import compiled_core
 from exo_codmp.runtime.controller import ExoController
 from sim_bench import Bench, load_scenario
 
@@ -47,6 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--bus", default="lockstep", choices=("lockstep", "virtual"))
     args = p.parse_args(argv)
+    if compiled_core():
+        # compiled methods call each other directly, past the perf_counter wrappers
+        print("tick_breakdown.py times the pure-Python build only: the compiled core calls "
+              "these methods directly; run it where exo_codmp is installed without "
+              "EXO_CODMP_COMPILE", file=sys.stderr)
+        return 2
     parts: dict[str, list[float]] = {"controller_tick": [], "bench_step": [], "truth_sample": []}
     undo = [_timed(ExoController, "tick", parts["controller_tick"]),
             _timed(Bench, "step", parts["bench_step"]),

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_codmp.build_info import compiled_core
 from exo_codmp.errors import InputError
 
 __all__ = ["BenchRun", "default_model_path", "register", "run", "run_bench"]
@@ -369,6 +370,7 @@ def _summarize(scenario: Any, ctl: Any, bench: Any, truth: _TruthLog, res: Any, 
         "deadline_misses": int(stats["deadline_misses"]),
         "tick_latency_us": {k: round(v, 2) for k, v in stats["tick_latency_us"].items()},
         "realtime_factor": scenario.duration_s / wall if wall > 0 else None,
+        "compiled_core": compiled_core(),  # the realtime factor depends on it
         "faults_injected": bench.faults_injected(),
         "faults_detected": s["faults_detected"],
         "safe_stop_latency_ms": None,
@@ -718,6 +720,7 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
             "miss_rate": stats["miss_rate"],
             "tick_latency_us": {k: round(v, 2) for k, v in stats["tick_latency_us"].items()},
             "realtime_factor": scenario.duration_s / wall if wall > 0 else None,
+        "compiled_core": compiled_core(),  # the realtime factor depends on it
             "faults_injected": extra["faults_injected"],
             "faults_detected": s["faults_detected"],
             "safe_stop_latency_ms": None,
@@ -799,7 +802,9 @@ def print_summary(s: dict[str, Any], file: Any = None) -> None:
         ("ticks / deadline misses", f"{s['ticks']} / {s['deadline_misses']}"),
         ("tick latency median/p99/max",
          f"{lat['median']:.0f} / {lat['p99']:.0f} / {lat['max']:.0f} µs"),
-        ("realtime factor", _fmt(s["realtime_factor"], "x")),
+        ("realtime factor", _fmt(s["realtime_factor"], "x") + (
+            " (compiled core)" if s.get("compiled_core") else
+            " (pure-Python build; EXO_CODMP_COMPILE=1 builds the compiled core)")),
         ("faults injected", ", ".join(f["kind"] for f in s["faults_injected"]) or "none"),
         ("faults detected", ", ".join(f"{f['reason']}@{f['t_s']:.3f}s"
                                       for f in s["faults_detected"]) or "none"),
