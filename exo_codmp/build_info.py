@@ -23,6 +23,8 @@ def compiled_modules(prefixes: tuple[str, ...] = ("exo_codmp",)) -> list[str]:
     for name, mod in list(sys.modules.items()):
         if not any(name == p or name.startswith(p + ".") for p in prefixes):
             continue
+        if name.endswith("__mypyc"):  # mypyc's runtime support library of one module
+            continue
         path = getattr(mod, "__file__", None) or ""
         if path.endswith(_EXTENSION_SUFFIXES):
             out.append(name)

@@ -53,7 +53,8 @@ def test_lookup_by_name_path_and_env(tmp_path: Path, profiles_dir: Path,
     by_path = load_actuator_profile(profiles_dir / "ak80-9_mit_v2.toml")
     # the same profile; from a non-editable install, by name finds the installed copy
     assert dataclasses.replace(by_name, path=by_path.path) == by_path
-    assert profiles_dir.resolve() in [p.resolve() for p in profile_search_path()]
+    # the folder it was found in: the checkout's, or an installed copy of it
+    assert by_name.path.parent.resolve() in [p.resolve() for p in profile_search_path()]
     data = _good(profiles_dir, "ak80-9_mit_v2")
     data["name"] = "my_knee"
     data["ids"]["default_motor_id"] = 4
