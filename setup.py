@@ -17,8 +17,7 @@ from setuptools import find_packages, setup
 
 #: What the compiled core compiles: the controller tick and the bench step, and what they call
 #: per period. Kept interpreted: modules defining a runtime-checkable Protocol (runtime/clock.py,
-#: runtime/reference.py; mypyc cannot compile those), sim_bench/walker.py (compiled by mypyc
-#: 2.4, constructing a Walker raised SystemError) and everything off the per-tick path.
+#: runtime/reference.py; mypyc cannot compile those) and everything off the per-tick path.
 MYPYC_MODULES = [
     "exo_codmp/control/qp.py",
     "exo_codmp/control/safe.py",
@@ -39,6 +38,7 @@ MYPYC_MODULES = [
     "sim_bench/plant.py",
     "sim_bench/sensors.py",
     "sim_bench/transports.py",
+    "sim_bench/walker.py",
 ]
 
 

@@ -82,7 +82,7 @@ FAULT_KINDS: dict[str, dict[str, tuple[type | tuple[type, ...], Any]]] = {
 }
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class FaultSpec:
     """One fault on the window ``[start_s, end_s)``; ``params`` per :data:`FAULT_KINDS`."""

@@ -67,7 +67,7 @@ _FILTER_KEEP = 0.9
 ERROR_OVER_TEMPERATURE = 1
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class FirmwareParams:
     """Physical parameters the profile does not carry (assumed values; docs/bench.md)."""

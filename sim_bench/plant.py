@@ -92,7 +92,7 @@ def segments_from_winter(height_m: float, mass_kg: float) -> tuple[Segment, Segm
     return out[0], out[1], out[2]
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class PlantParams:
     """Parameters of the leg, the exoskeleton link, the cuff and the actuator output.

@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 
@@ -160,6 +161,7 @@ KNEE_AMPLITUDE_RAD = _KHI - _KLO
 KNEE_OFFSET_RAD = _KLO
 
 
+@mypyc_attr(native_class=False)  # a config: its own checks name the key
 @dataclass(frozen=True)
 class WalkerParams:
     """The walker's preferred gait, its knee muscle model and how it adapts (SI units)."""
@@ -296,15 +298,14 @@ class Walker:
         self._cache = (hip, knee, ky, kdy)
         return self._cache
 
-    _kinematics = kinematics
 
     def hip(self) -> tuple[float, float, float]:
         """Prescribed hip ``(angle, velocity, acceleration)`` (rad, rad/s, rad/s^2)."""
-        return self._kinematics()[0]
+        return self.kinematics()[0]
 
     def knee_reference(self) -> tuple[float, float, float]:
         """The walker's own knee reference ``(q, qd, qdd)`` (rad, rad/s, rad/s^2)."""
-        return self._kinematics()[1]
+        return self.kinematics()[1]
 
     def foot_contact(self) -> FootContact:
         return FootContact(*self.foot_truth())
@@ -332,7 +333,7 @@ class Walker:
         """Knee muscle torque (N m) on the human knee at ``q_h``, ``v_h``; ``knee`` is
         :meth:`knee_reference` (computed when None)."""
         p = self.params
-        q_ref, v_ref, _ = self._kinematics()[1] if knee is None else knee
+        q_ref, v_ref, _ = self.kinematics()[1] if knee is None else knee
         tau = (p.muscle_stiffness_nm_rad * (q_ref - q_h) + p.muscle_damping_nms_rad * (v_ref - v_h)
                + (feedforward_nm if p.feedforward else 0.0))
         lim = p.muscle_limit_nm
@@ -348,7 +349,7 @@ class Walker:
         p, s = self.params, self.state
         tau = interaction_nm if (p.adapt and math.isfinite(interaction_nm)) else 0.0
         tau *= s.walk_scale  # no gait to adapt while standing
-        _, _, y, dy = self._kinematics() if kinematics is None else kinematics
+        _, _, y, dy = self.kinematics() if kinematics is None else kinematics
         grad = s.amplitude_rad * dy
         rate = s.omega_rad_s + p.k_phase * tau * grad
         floor_rate = 0.3 * s.omega_pref_rad_s

@@ -41,7 +41,6 @@ import numpy as np
 import osqp
 import pinocchio as pin
 import scipy.sparse as sp
-from mypy_extensions import mypyc_attr
 
 from exo_codmp.config import ControllerConfig
 from exo_codmp.errors import InputError
@@ -162,7 +161,6 @@ def constant_joint_inertia(model: LegModel, data: Any, index: int) -> float | No
     return value if math.isfinite(value) and value > 0.0 else None
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass
 class ControllerStats:
     """Counters of the tracking controller (reported by the runtime)."""

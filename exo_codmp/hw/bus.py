@@ -59,7 +59,7 @@ CAN_ERR_BUSOFF = 0x00000040
 CAN_ERR_RESTARTED = 0x00000100
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # an exception with a builtin base: a Python class
 class BusError(HardwareError):
     """A bus operation failed (send refused, bus-off, interface gone)."""
 

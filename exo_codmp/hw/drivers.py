@@ -55,7 +55,7 @@ _POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:9] == [
     "channel", "dlc", "data"]
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # an exception with a builtin base: a Python class
 class DriverStateError(ExoCodmpError, RuntimeError):
     """A driver call that its state forbids (e.g. a command before enter_motor_mode)."""
 
@@ -416,7 +416,6 @@ class SensorState:
     rx_time_s: float
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass
 class SensorCounters:
     frames: int = 0

@@ -106,7 +106,6 @@ class _Phase:
     detail: str = ""
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass
 class ControllerCounters:
     ticks: int = 0

@@ -41,7 +41,6 @@ from types import FrameType
 from typing import Any
 
 import numpy as np
-from mypy_extensions import mypyc_attr
 
 from exo_codmp.runtime.clock import Clock, MonotonicClock
 
@@ -191,7 +190,6 @@ class RealtimeReport:
         }
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
 @dataclass(frozen=True)
 class LoopResult:
     """The outcome of :meth:`FixedRateLoop.run`."""

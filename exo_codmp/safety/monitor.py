@@ -100,7 +100,7 @@ FAULT_REACTIONS: dict[FaultReason, Reaction] = {
 }
 
 
-@mypyc_attr(native_class=False)  # a Python class in the compiled core (setup.py)
+@mypyc_attr(native_class=False)  # filled by callers with anything: checked by value
 @dataclass(slots=True)
 class SafetyInputs:
     """One tick's inputs, filled in place by the caller (no allocation per tick).

@@ -295,14 +295,14 @@ def test_walker_kinematics_is_the_series_table(phase: float, amp: float, w: floa
                     w * amp * kdy * r, w * amp * kddy * r * r)
     assert (y, dy) == (ky, kdy)
     assert walker.muscle_torque(q, v, ff, knee) == walker.muscle_torque(q, v, ff)
-    assert walker.foot_truth() == tuple(vars(walker.foot_contact()).values())
+    assert walker.foot_truth() == dataclasses.astuple(walker.foot_contact())
     other = Walker(WalkerParams())
     for name in ("phase_rad", "amplitude_rad", "walk_scale"):
         setattr(other.state, name, getattr(s, name))
     other.last_phase_rate = rate
     walker.advance(1e-3, 1.0, 2.5, walker.kinematics())
     other.advance(1e-3, 1.0, 2.5)
-    assert vars(walker.state) == vars(other.state)
+    assert dataclasses.asdict(walker.state) == dataclasses.asdict(other.state)
 
 
 @settings(max_examples=30)
