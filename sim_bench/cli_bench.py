@@ -301,7 +301,8 @@ def run_bench(
                                                    if f.kind != "sensor_spike"))
         other = run_bench(clean, model_path=model, twin=False, bus=bus)
         summary["reference_shift_deg"] = _reference_shift(scenario, arrays, other.arrays)
-    summary["checks"] = _checks(scenario, summary)
+    summary["checks"] = _checks(scenario, summary, as_fast_as_possible=(
+        bus == "lockstep" and not realtime))
     return BenchRun(summary, arrays)
 
 
@@ -477,13 +478,19 @@ _FAULT_ALIASES = {
 _STATE_ALIASES = {"running": {"active", "enabling"}}
 
 
-def _checks(scenario: Any, s: dict[str, Any]) -> dict[str, Any]:
-    """Each scenario expectation with its measured value and verdict."""
+def _checks(scenario: Any, s: dict[str, Any], *, as_fast_as_possible: bool = True
+            ) -> dict[str, Any]:
+    """Each scenario expectation with its measured value and verdict (True, False, or None:
+    not applicable to this run).
+
+    ``realtime_factor_min`` is a target for the ``lockstep`` transport run as fast as possible
+    (issue 7): on python-can's ``virtual`` bus (whose per-frame deep copies cost more than the
+    controller) or paced in real time, the factor is reported and not judged."""
     exp = dict(scenario.expectations)
     out: dict[str, Any] = {}
 
-    def check(name: str, value: Any, ok: bool, limit: Any) -> None:
-        out[name] = {"value": value, "limit": limit, "pass": bool(ok)}
+    def check(name: str, value: Any, ok: bool | None, limit: Any) -> None:
+        out[name] = {"value": value, "limit": limit, "pass": None if ok is None else bool(ok)}
 
     detected = {f["reason"] for f in s["faults_detected"]}
     for key, limit in exp.items():
@@ -497,7 +504,8 @@ def _checks(scenario: Any, s: dict[str, Any]) -> dict[str, Any]:
             check(key, s["torque_limit_violations"], s["torque_limit_violations"] <= limit, limit)
         elif key == "realtime_factor_min":
             v = s["realtime_factor"]
-            check(key, v, v is not None and v >= limit, limit)
+            check(key, v, (v is not None and v >= limit) if as_fast_as_possible else None,
+                  limit)
         elif key == "fault_expected":
             want = [limit] if isinstance(limit, str) else list(limit)
             ok = all(detected & _FAULT_ALIASES.get(w, {w}) for w in want)
@@ -821,7 +829,8 @@ def print_summary(s: dict[str, Any], file: Any = None) -> None:
         print(f"  {name:<{w}}  {val}", file=file)
     for name, c in s.get("checks", {}).items():
         verdict = {True: "PASS", False: "FAIL", None: "----"}[c["pass"]]
-        print(f"  [{verdict}] {name}: {c['value']!r} (limit {c['limit']!r})", file=file)
+        judged = "" if c["pass"] is not None else "; not judged in this run"
+        print(f"  [{verdict}] {name}: {c['value']!r} (limit {c['limit']!r}{judged})", file=file)
 
 
 def _fmt(v: Any, unit: str) -> str:

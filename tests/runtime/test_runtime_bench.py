@@ -53,6 +53,17 @@ def test_bench_json_has_the_issue_keys_and_tracks(capsys: pytest.CaptureFixture[
     assert rc in (0, 1)
 
 
+def test_the_realtime_factor_is_judged_on_lockstep_only() -> None:
+    """The >= 10 target is for the lockstep transport run as fast as possible: on python-can's
+    virtual bus the factor is reported, not judged (its deep copies are not the controller)."""
+    on_virtual = run_bench(_nominal(0.5), twin=False, bus="virtual").summary
+    on_lockstep = run_bench(_nominal(0.5), twin=False, bus="lockstep").summary
+    cv, cl = (s["checks"]["realtime_factor_min"] for s in (on_virtual, on_lockstep))
+    assert cv["pass"] is None and cv["value"] == on_virtual["realtime_factor"] > 0
+    assert cl["pass"] is (on_lockstep["realtime_factor"] >= cl["limit"])
+    assert isinstance(on_lockstep["compiled_core"], bool)
+
+
 def test_lockstep_runs_are_identical_for_a_seed() -> None:
     a = run_bench(_nominal(1.5)).arrays
     b = run_bench(_nominal(1.5)).arrays
