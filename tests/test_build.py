@@ -80,3 +80,18 @@ def test_an_editable_compiled_install_is_refused(monkeypatch: pytest.MonkeyPatch
     with pytest.raises(SystemExit, match="editable"):
         backend.build_editable(str(tmp_path))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_sdist_carries_the_build_backend(monkeypatch: pytest.MonkeyPatch,
+                                             tmp_path: Path) -> None:
+    """pyproject.toml names an in-tree backend: without it an sdist could not be built from."""
+    import tarfile
+
+    backend = _backend()
+    monkeypatch.delenv("EXO_CODMP_COMPILE", raising=False)
+    monkeypatch.chdir(REPO)
+    name = backend.build_sdist(str(tmp_path))
+    with tarfile.open(tmp_path / name) as tar:
+        members = {m.split("/", 1)[1] for m in tar.getnames() if "/" in m}
+    assert {"_build/exo_codmp_backend.py", "setup.py", "pyproject.toml",
+            "hw/can_profiles/ak80-9_mit_v2.toml"} <= members
