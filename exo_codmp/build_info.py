@@ -16,6 +16,10 @@ __all__ = ["compiled_core", "compiled_modules"]
 _EXTENSION_SUFFIXES = tuple(importlib.machinery.EXTENSION_SUFFIXES)
 
 
+def _is_extension(module: object) -> bool:
+    return (getattr(module, "__file__", None) or "").endswith(_EXTENSION_SUFFIXES)
+
+
 def compiled_modules(prefixes: tuple[str, ...] = ("exo_codmp",)) -> list[str]:
     """Names of the imported modules under ``prefixes`` that were loaded from a C extension,
     sorted."""
@@ -25,8 +29,7 @@ def compiled_modules(prefixes: tuple[str, ...] = ("exo_codmp",)) -> list[str]:
             continue
         if name.endswith("__mypyc"):  # mypyc's runtime support library of one module
             continue
-        path = getattr(mod, "__file__", None) or ""
-        if path.endswith(_EXTENSION_SUFFIXES):
+        if _is_extension(mod):
             out.append(name)
     return sorted(out)
 
@@ -35,4 +38,4 @@ def compiled_core() -> bool:
     """True if the controller's tick runs compiled (``exo_codmp.runtime.controller``)."""
     import exo_codmp.runtime.controller as controller
 
-    return (getattr(controller, "__file__", None) or "").endswith(_EXTENSION_SUFFIXES)
+    return _is_extension(controller)
