@@ -3,7 +3,9 @@
 By default ``pip install .`` builds the pure-Python package and needs nothing beyond
 setuptools. With ``EXO_CODMP_COMPILE=1`` in the environment, setup.py compiles the modules of
 the 1 kHz path (its ``MYPYC_MODULES``) with mypyc; this backend then asks the front end for
-mypy (which carries mypyc) as an extra build requirement, and only then.
+mypy (which carries mypyc) as an extra build requirement, and only then, together with the
+runtime packages whose type information mypyc must see (numpy's ``NDArray`` aliases above
+all: without numpy in the isolated build environment, mypyc rejects ``FloatArray`` as a type).
 """
 
 from __future__ import annotations
@@ -17,6 +19,11 @@ from setuptools.build_meta import *  # noqa: F403  (the backend hooks setuptools
 #: The mypyc the compiled core is built and tested with (its C output depends on the release).
 MYPYC_REQUIREMENT = "mypy>=2.4,<2.5"
 
+#: Runtime dependencies the compiled modules take their types from. pip builds in an isolated
+#: environment holding only the build requirements, so these must be asked for too; the
+#: specifiers are the ones of ``[project].dependencies`` (tests/test_build.py checks they agree).
+COMPILE_TYPE_REQUIREMENTS = ("numpy>=1.24", "python-can>=4.3")
+
 
 def compile_requested() -> bool:
     """True if ``EXO_CODMP_COMPILE`` asks for the compiled core (1, true, yes, on)."""
@@ -24,7 +31,7 @@ def compile_requested() -> bool:
 
 
 def _extra() -> list[str]:
-    return [MYPYC_REQUIREMENT] if compile_requested() else []
+    return [MYPYC_REQUIREMENT, *COMPILE_TYPE_REQUIREMENTS] if compile_requested() else []
 
 
 #: Set while setuptools runs setup.py only for the build requirements or the metadata: no

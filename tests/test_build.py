@@ -71,6 +71,26 @@ def test_the_compile_switch(monkeypatch: pytest.MonkeyPatch, value: str, on: boo
     monkeypatch.setenv("EXO_CODMP_COMPILE", value)
     assert backend.compile_requested() is on
     assert (backend.MYPYC_REQUIREMENT in backend._extra()) is on
+    assert all((req in backend._extra()) is on for req in backend.COMPILE_TYPE_REQUIREMENTS)
+
+
+def test_the_compiled_build_asks_for_the_runtime_pins_it_takes_types_from() -> None:
+    """The isolated build environment gets numpy and python-can at the runtime's specifiers.
+
+    Without numpy there, mypyc rejects ``NDArray`` aliases and a fresh ``EXO_CODMP_COMPILE=1
+    pip install .`` fails; with a different specifier, the compiled core could be checked
+    against types the runtime never installs.
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+
+    deps = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["dependencies"]
+    runtime = {d.split(";")[0].split("#")[0].strip().replace(" ", "") for d in deps}
+    wanted = _backend().COMPILE_TYPE_REQUIREMENTS
+    assert wanted and set(wanted) <= runtime, (wanted, runtime)
+    assert any(req.startswith("numpy") for req in wanted)
 
 
 def test_an_editable_compiled_install_is_refused(monkeypatch: pytest.MonkeyPatch,
