@@ -26,6 +26,7 @@ change) and each scenario expectation checked (``checks``). Exit status 1 if a c
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -40,6 +41,7 @@ import numpy as np
 
 from exo_codmp.build_info import compiled_core
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP, OutputClaim, claim_output, output_file
 
 __all__ = ["BenchRun", "default_model_path", "register", "run", "run_bench"]
 
@@ -182,13 +184,20 @@ class _TruthLog:
         return {k: a[:, i].copy() for i, k in enumerate(self.names)}
 
 
+def _claim(out: str | os.PathLike[str] | OutputClaim | None,
+           kind: Any) -> OutputClaim | None:
+    if out is None or isinstance(out, OutputClaim):
+        return out
+    return claim_output(out, command="bench", kind=kind)
+
+
 def run_bench(
     scenario: Any,
     *,
     model_path: Path | None = None,
     realtime: bool = False,
-    can_log: str | None = None,
-    record_dir: Path | None = None,
+    can_log: str | OutputClaim | None = None,
+    record_dir: Path | OutputClaim | None = None,
     channel: str | None = None,
     twin: bool = True,
     bus: str = "virtual",
@@ -205,9 +214,12 @@ def run_bench(
         Pace the loop on the wall clock (default: lockstep, simulated time).
     can_log:
         Write every frame the controller sends and receives with python-can's logger
-        (``.asc``, ``.blf``, ``.log``, ``.csv``...).
+        (``.asc``, ``.blf``, ``.log``, ``.csv``...); a path or a claim (the output contract,
+        ``docs/outputs.md``: a path is claimed as command ``bench``). The log is written
+        beside it and swapped in when the run ends.
     record_dir:
-        Write the session recording (dataset format + session.json) there.
+        Write the session recording (dataset format + session.json) there (a path, claimed
+        as command ``bench``, or a claim).
     twin:
         For a sensor-spike scenario, also run the same seed without the spike (lockstep only)
         and report how much the reference moved in the next gait cycle.
@@ -231,9 +243,12 @@ def run_bench(
     ch = channel or f"exo_codmp_bench_{os.getpid()}_{id(scenario):x}"
     n_ticks = round(scenario.duration_s / scenario.dt_s)
     listeners: list[Any] = []
-    if can_log:
-        listeners.append(can.Logger(can_log))
-    with tempfile.TemporaryDirectory(prefix="exo_codmp_bench_") as tmp:
+    log_claim = _claim(can_log, "file")
+    rec_claim = _claim(record_dir, "dir")
+    with tempfile.TemporaryDirectory(prefix="exo_codmp_bench_") as tmp, \
+            contextlib.ExitStack() as log_files:
+        if log_claim is not None:
+            listeners.append(can.Logger(str(log_files.enter_context(output_file(log_claim)))))
         cfg = bench_runtime_config(scenario, model, Path(tmp), channel=ch)
         if bus == "lockstep":
             bench = Bench(scenario, channel=ch, interface=LOCKSTEP_INTERFACE,
@@ -285,8 +300,8 @@ def run_bench(
             summary["bus"] = bus
             recorded = _recording(ctl)
             arrays = {**recorded, **{f"truth_{k}": v for k, v in truth.arrays().items()}}
-            if record_dir is not None:
-                write_session(record_dir, recorded,
+            if rec_claim is not None:
+                write_session(rec_claim, recorded,
                               session={**summary, "config": _config_dict(cfg)},
                               name=f"bench {scenario.name}")
         finally:
@@ -639,7 +654,7 @@ def miss_breakdown(stats: Any, safety_state: np.ndarray) -> dict[str, Any]:
 
 
 def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: str, *,
-                    model_path: Path | None, can_log: str | None,
+                    model_path: Path | None, can_log: str | OutputClaim | None,
                     threaded: bool = False) -> BenchRun:
     """Controller here, bench in a child process, real time over a real transport."""
     import can
@@ -650,7 +665,9 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
     from exo_codmp.runtime.loop import FixedRateLoop
 
     model = model_path if model_path is not None else default_model_path()
-    with tempfile.TemporaryDirectory(prefix="exo_codmp_bench2_") as tmp:
+    log_claim = _claim(can_log, "file")
+    with tempfile.TemporaryDirectory(prefix="exo_codmp_bench2_") as tmp, \
+            contextlib.ExitStack() as log_files:
         truth_out = str(Path(tmp) / "truth.npz")
         child = subprocess.Popen(
             [sys.executable, "-m", "sim_bench.cli_bench", "--bench-process",
@@ -665,7 +682,8 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
             cfg = bench_runtime_config(scenario, model, Path(tmp), interface=interface,
                                        channel=channel)
             bus = open_bus(**cfg.bus.kwargs())
-            listeners: list[Any] = [can.Logger(can_log)] if can_log else []
+            listeners: list[Any] = [] if log_claim is None else [
+                can.Logger(str(log_files.enter_context(output_file(log_claim))))]
             ctl = ExoController.from_config(cfg, bus=bus, recovery=RecoveryConfig(
                 auto_reenable=True), listeners=tuple(listeners))
             clock = MonotonicClock()
@@ -774,6 +792,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="log the controller's CAN traffic (python-can Logger: .asc .blf .log)")
     p.add_argument("--record", default=None, metavar="DIR",
                    help="write the session recording (dataset format + session.json)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -849,9 +868,19 @@ def run(args: argparse.Namespace) -> int:
 
         load_model(model)  # fail early, one line, exit 2
     bus = args.bus
+    # the output contract (docs/outputs.md): refused here, before the run, not after it
+    rec = None if args.record is None else claim_output(args.record, command="bench",
+                                                        force=args.force)
+    log = None if args.can_log is None else claim_output(args.can_log, command="bench",
+                                                         kind="file", force=args.force)
+    if rec is not None and log is not None and (
+            Path(os.path.realpath(args.can_log)).is_relative_to(os.path.realpath(args.record))):
+        raise InputError("the CAN log cannot go inside the --record folder (that folder is "
+                         "replaced as a whole): give it another path", source=args.can_log,
+                         key="--can-log")
     if bus in ("virtual", "lockstep"):
-        result = run_bench(sc, model_path=model, realtime=args.realtime, can_log=args.can_log,
-                           record_dir=Path(args.record) if args.record else None, bus=bus)
+        result = run_bench(sc, model_path=model, realtime=args.realtime, can_log=log,
+                           record_dir=rec, bus=bus)
     elif bus == "udp_multicast" or bus.startswith("socketcan:"):
         if bus == "udp_multicast" and not in_private_netns():
             ok, why = netns_available()
@@ -867,7 +896,7 @@ def run(args: argparse.Namespace) -> int:
         if interface == "socketcan" and not channel:
             raise InputError("socketcan needs a channel: socketcan:vcan0", key="--bus")
         result = run_two_process(args.scenario, sc, interface, channel, model_path=model,
-                                 can_log=args.can_log)
+                                 can_log=log)
     else:
         raise InputError(f"unknown bus {bus!r} (virtual, lockstep, udp_multicast, "
                          "socketcan:CHANNEL)",
@@ -885,6 +914,8 @@ def _rebuild_argv(args: argparse.Namespace) -> list[str]:
     out = ["bench", args.scenario, "--bus", args.bus]
     if args.realtime:
         out.append("--realtime")
+    if args.force:
+        out.append("--force")
     for flag, v in (("--duration", args.duration), ("--seed", args.seed),
                     ("--model", args.model), ("--can-log", args.can_log),
                     ("--record", args.record)):

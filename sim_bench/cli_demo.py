@@ -3,7 +3,8 @@
 1. synthesise a three-legged dyad dataset (``exo-codmp synth``'s generator);
 2. fit it (``exo-codmp fit``'s evaluation: the paper's Table II, Co-DMP vs baseline);
 3. run the nominal bench scenario with the fitted model (``exo-codmp bench``'s lockstep run);
-4. write a report folder (default ``./exo-codmp-demo/``, replaced atomically): the dataset,
+4. write a report folder (default ``./exo-codmp-demo/``, written under the output contract,
+   ``docs/outputs.md``: it replaces only an earlier demo report or an empty folder): the dataset,
    the fit outputs, the bench summary and session recording, and three plots
    (knee reference vs the wearer's knee, interaction torque per gait cycle, commanded torque
    against its limit), plus ``README.md`` with the figures.
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["register", "run"]
 
@@ -31,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("--out", default="exo-codmp-demo", metavar="DIR",
                    help="report folder (default ./exo-codmp-demo)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--duration", type=float, default=30.0, metavar="S",
                    help="bench run length in s (default 30; the scenario's own is 60)")
     p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
@@ -111,9 +114,9 @@ def _plots(arrays: dict[str, Any], summary: dict[str, Any], out: Path) -> list[s
 
 
 def run(args: argparse.Namespace) -> int:
-    from exo_codmp._atomic import atomic_dir
     from exo_codmp.dataset import load_dataset
     from exo_codmp.evaluation import EvalConfig, evaluate_dataset, write_evaluation
+    from exo_codmp.output_contract import claim_output, output_dir
     from exo_codmp.runtime.recorder import session_json_text
     from sim_bench import load_scenario
     from sim_bench.cli_bench import _jsonable, print_summary, run_bench
@@ -127,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(str(err), key="--pairs") from err
     t0 = time.perf_counter()
     out = Path(args.out)
-    with atomic_dir(out) as tmp:
+    claim = claim_output(out, command="demo", force=args.force)
+    with output_dir(claim) as tmp:
         print(f"[1/4] synthesising {args.pairs} pairs x {args.trials} trials (seed "
               f"{args.seed})", file=sys.stderr)
         write_synth(tmp / "dataset", synth_cfg)

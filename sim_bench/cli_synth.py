@@ -8,6 +8,7 @@ import sys
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["register", "run"]
 
@@ -20,7 +21,10 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "cell, IMU yaw, smart shoes, sensor noise) and write a dataset folder in format "
         "exo-codmp/three-legged version 1, plus ground_truth.json.",
     )
-    p.add_argument("out", metavar="OUT", help="dataset folder to write (replaced atomically)")
+    p.add_argument("out", metavar="OUT",
+                   help="dataset folder to write: absent, empty or an earlier synth output "
+                   "(replaced atomically; docs/outputs.md)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--pairs", type=int, default=2, help="number of pairs (default 2)")
     p.add_argument("--trials", type=int, default=3, help="trials per pair (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -38,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from exo_codmp.output_contract import claim_output
     from sim_bench.synth import SynthConfig, write_synth
 
     try:
@@ -46,11 +51,8 @@ def run(args: argparse.Namespace) -> int:
                           cadence_change=args.cadence_change, force_spike=args.force_spike)
     except ValueError as err:
         raise InputError(str(err), key="synth") from err
-    from pathlib import Path
-
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise InputError("exists and is not a folder", source=args.out)
-    ds = write_synth(args.out, cfg)
+    claim = claim_output(args.out, command="synth", force=args.force)
+    ds = write_synth(claim, cfg)
     rows = [{"pair": t["pair"], "trial": t["trial"], "file": t["file"],
              "force_sagittal_rms_n": round(t["force_sagittal_rms_n"], 3)}
             for t in ds.ground_truth["trials"]]

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from exo_codmp._atomic import atomic_dir, atomic_write_text
+from exo_codmp._atomic import atomic_write_text
 from exo_codmp.cli import main
 from exo_codmp.errors import ExoCodmpError, InputError
+from exo_codmp.output_contract import MANIFEST_NAME, output_dir
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -31,18 +32,21 @@ def test_atomic_write_replaces_whole_file(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
 
 
-def test_atomic_dir_keeps_old_folder_on_failure(tmp_path: Path) -> None:
+def test_output_dir_keeps_old_folder_on_failure(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "keep.txt").write_text("precious")
-    with pytest.raises(RuntimeError), atomic_dir(out) as tmp:
+    with pytest.raises(RuntimeError), output_dir(out, command="t") as tmp:
         (tmp / "half.txt").write_text("partial")
         raise RuntimeError("boom")
-    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    with atomic_dir(out) as tmp:
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    with output_dir(out, command="t") as tmp:
+        (tmp / "first.txt").write_text("complete")
+    with pytest.raises(RuntimeError), output_dir(out, command="t") as tmp:
+        (tmp / "half.txt").write_text("partial")
+        raise RuntimeError("boom")
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "first.txt"]
+    with output_dir(out, command="t") as tmp:
         (tmp / "new.txt").write_text("complete")
-    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "new.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 

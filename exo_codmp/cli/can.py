@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP, claim_output, write_output_bytes
 
 __all__ = ["register"]
 
@@ -63,7 +64,8 @@ def register(subparsers: Any) -> None:
     d.add_argument("--sensor", action="append", default=[], metavar="S",
                    help="sensor profile (repeatable)")
     d.add_argument("--out", type=Path, default=None, metavar="CSV",
-                   help="output CSV (written atomically; default: stdout)")
+                   help="output CSV (written atomically, docs/outputs.md; default: stdout)")
+    d.add_argument("--force", action="store_true", help=FORCE_HELP)
     d.set_defaults(func=run_decode)
     p.set_defaults(func=lambda args: _no_sub(p))
 
@@ -143,6 +145,8 @@ def run_decode(args: argparse.Namespace) -> int:
 
     prof = load_actuator_profile(args.profile)
     sensors = [load_sensor_profile(s) for s in args.sensor]
+    claim = None if args.out is None else claim_output(
+        args.out, command="can decode", kind="file", inputs=[args.file], force=args.force)
     motor_ids = args.motor_id or [prof.default_motor_id]
     cmd_ids = {(command_id(prof, m), prof.command_extended) for m in motor_ids}
     rep_ids = {(reply_id(prof, m), prof.reply_extended) for m in motor_ids}
@@ -226,8 +230,7 @@ def run_decode(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(buf.getvalue())
     else:
-        from exo_codmp._atomic import atomic_write_text
-
-        atomic_write_text(args.out, buf.getvalue())
+        assert claim is not None
+        write_output_bytes(claim, buf.getvalue().encode("utf-8"))
         print(f"decoded {n} frames -> {args.out}", file=sys.stderr)
     return 0

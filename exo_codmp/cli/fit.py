@@ -7,6 +7,8 @@ import json
 import sys
 from typing import Any
 
+from exo_codmp.output_contract import FORCE_HELP
+
 __all__ = ["register", "run"]
 
 
@@ -17,10 +19,12 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         description="For every pair, trial and participant of DATASET: the baseline DMP (fitted "
         "on the previous cycle) and the Co-DMP with iterative learning, RMSE over the first N "
         "predicted cycles (Table II). Writes DIR/rmse.csv, DIR/results.json, DIR/model.json, "
-        "DIR/models/*.json and DIR/plots/*.png; DIR is replaced only when complete.",
+        "DIR/models/*.json and DIR/plots/*.png; DIR is replaced only when complete, and only if "
+        "it is absent, empty or an earlier fit output (docs/outputs.md).",
     )
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (or its dataset.toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--cycles", type=int, default=5,
                    help="predicted cycles scored per participant (default 5, as the paper)")
     p.add_argument("--method", choices=("paper", "improved"), default="paper",
@@ -38,14 +42,11 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from exo_codmp.dataset import load_dataset
-    from exo_codmp.errors import InputError
     from exo_codmp.evaluation import EvalConfig, evaluate_dataset, write_evaluation
+    from exo_codmp.output_contract import claim_output
 
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise InputError("exists and is not a folder", source=args.out, key="--out")
+    claim = claim_output(args.out, command="fit", inputs=[args.dataset], force=args.force)
 
     learner = None
     if args.learner is not None:
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
                      learner=learner)
     ds = load_dataset(args.dataset)
     result = evaluate_dataset(ds, cfg, label=str(args.dataset))
-    write_evaluation(result, ds, args.out, plots=not args.no_plots)
+    write_evaluation(result, ds, claim, plots=not args.no_plots)
     if args.json:
         sys.stdout.write(json.dumps(result.to_json()) + "\n")
         return 0

@@ -17,6 +17,7 @@ import sys
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["record_trial", "register", "run"]
 
@@ -29,7 +30,11 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "through the CAN drivers and append the trial to a dataset (format v1).",
     )
     p.add_argument("--config", required=True, metavar="TOML", help="rig configuration")
-    p.add_argument("--out", required=True, metavar="DATASET", help="dataset folder")
+    p.add_argument("--out", required=True, metavar="DATASET",
+                   help="dataset folder: an existing dataset gets the trial appended; an "
+                   "absent or empty folder becomes a new dataset; anything else is refused "
+                   "(docs/outputs.md)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--pair", type=int, required=True, metavar="K")
     p.add_argument("--trial", type=int, required=True, metavar="N")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -104,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
     from exo_codmp.dataset import load_dataset, write_dataset
     from exo_codmp.hw import CanNode, open_bus
+    from exo_codmp.output_contract import claim_output
     from exo_codmp.runtime.acquisition import RigRecorder, load_rig_config
     from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.recorder import append_recorded_trial
@@ -112,11 +118,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
     cfg = load_rig_config(args.config)
     out = Path(args.out)
-    if not (out / "dataset.toml").exists():
+    # the output contract: append to a dataset, create one in an absent or empty folder,
+    # refuse anything else (--force: move it aside first)
+    claim = claim_output(out, command="record", kind="dataset", force=args.force)
+    if claim.state != "dataset":
         if not cfg.participants:
             raise InputError(f"{out} is not a dataset and the config has no [[participants]] "
                              "to create it with", source=args.config, key="participants")
-        write_dataset(out, name=out.name, participants=list(cfg.participants), trials=[])
+        write_dataset(claim, name=out.resolve().name, participants=list(cfg.participants),
+                      trials=[])
     ds = load_dataset(out)
     if args.pair not in ds.pairs:
         raise InputError(f"unknown pair {args.pair}", source=ds.toml_path, key="participants")

@@ -20,6 +20,7 @@ import sys
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["check", "register", "run"]
 
@@ -38,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--record", default=None, metavar="DIR",
                    help="write the session (dataset format + session.json) to DIR")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--listen", type=float, default=0.5, metavar="S",
                    help="--check: how long to listen to the bus (default 0.5 s)")
     p.set_defaults(func=run)
@@ -114,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_runtime_config(args.config)
     if args.check:
         return check(cfg, listen_s=args.listen)
+    from exo_codmp.output_contract import claim_output
+
+    record = None if args.record is None else claim_output(
+        args.record, command="run", force=args.force)  # refused before the motor is enabled
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
     clock = MonotonicClock()
     period = cfg.dt_s
@@ -167,8 +173,8 @@ def run(args: argparse.Namespace) -> int:
           f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
           f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
           file=sys.stderr)
-    if args.record and ctl.recorder is not None:
-        write_session(args.record, ctl.recorder.column_dict(), session=summary,
+    if record is not None and ctl.recorder is not None:
+        write_session(record, ctl.recorder.column_dict(), session=summary,
                       name="exo-codmp run")
         print(f"wrote {args.record}", file=sys.stderr)
     if ctl.enable_failed is not None:

@@ -7,6 +7,8 @@ import json
 import sys
 from typing import Any
 
+from exo_codmp.output_contract import FORCE_HELP
+
 __all__ = ["register", "run"]
 
 
@@ -17,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         description="Evaluate Co-DMP with learning over the grid Q x L x c (each a:b:step, "
         "end inclusive, or one value) on every trial of DATASET, vectorised over the grid and "
         "spread over processes. Prints the best (Q, L, c) and its mean RMSE; writes the RMSE "
-        "surface as CSV (atomically).",
+        "surface as CSV (atomically, under the output contract: docs/outputs.md).",
     )
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (or its dataset.toml)")
     p.add_argument("--Q", required=True, metavar="A:B:STEP", help="Q-filter values (Eq. 16)")
@@ -29,6 +31,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="learner formulation (default paper)")
     p.add_argument("--out", metavar="FILE", default=None,
                    help="RMSE surface CSV (default: sweep.csv in the current folder)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--learner", metavar="TOML", default=None,
                    help="LearnerConfig TOML file (fields of exo_codmp.dmp.LearnerConfig) "
                    "replacing the method's learner; --method then picks the baseline")
@@ -44,13 +47,10 @@ def run(args: argparse.Namespace) -> int:
     Q = parse_range(args.Q, "Q")
     L = parse_range(args.L, "L")
     c = parse_range(args.c, "c")
-    from pathlib import Path
-
-    from exo_codmp.errors import InputError
+    from exo_codmp.output_contract import claim_output
 
     out = args.out if args.out is not None else "sweep.csv"
-    if Path(out).is_dir():
-        raise InputError("is a folder, expected a CSV file name", source=out, key="--out")
+    claim = claim_output(out, command="sweep", kind="file", inputs=[args.dataset], force=args.force)
     learner = None
     if args.learner is not None:
         from exo_codmp.dmp import LearnerConfig
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_sweep(args.dataset, Q, L, c, cycles=args.cycles, method=args.method,
                     learner=learner,
                     jobs=args.jobs, clock=MonotonicClock(),
-                    progress=None if args.quiet else sys.stderr, out=out)
+                    progress=None if args.quiet else sys.stderr, out=claim)
     best = res.best()
     doc = {"dataset": str(args.dataset), "method": args.method, "cycles": args.cycles,
            "grid_points": int(res.Q.size), "best": best, "elapsed_s": round(res.elapsed_s, 3),

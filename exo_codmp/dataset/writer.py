@@ -1,8 +1,10 @@
 """Writing datasets: a whole folder atomically, or one more trial into an existing one.
 
 Everything written is first checked by the reader's own validation, so a dataset written
-here always loads. Files are written beside their destination and renamed into place
-(:mod:`exo_codmp._atomic`): an existing dataset is never left half-written.
+here always loads. Files are written beside their destination and renamed into place: a
+whole folder under the output contract (:mod:`exo_codmp.output_contract`: it replaces only
+a folder it wrote itself, or an empty one), one trial with :mod:`exo_codmp._atomic`; an
+existing dataset is never left half-written.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from typing import Any
 
 import tomli_w
 
-from exo_codmp._atomic import atomic_dir, atomic_write_text
+from exo_codmp._atomic import atomic_write_text
 from exo_codmp.dataset.csvio import format_csv
 from exo_codmp.dataset.errors import DuplicateTrialError, FormatError, MissingFileError
 from exo_codmp.dataset.model import FORMAT, VERSION, NewTrial, Participant, TrialEntry
@@ -26,6 +28,7 @@ from exo_codmp.dataset.reader import (
     resolve_inside,
     validate_document,
 )
+from exo_codmp.output_contract import OutputClaim, as_claim, output_dir
 
 __all__ = ["append_trial", "write_dataset"]
 
@@ -98,7 +101,7 @@ def _csv_text(t: NewTrial, entry: TrialEntry, float_format: str, root: Path) -> 
 
 
 def write_dataset(
-    path: str | Path,
+    path: str | Path | OutputClaim,
     *,
     name: str,
     participants: Sequence[Participant | Mapping[str, Any]],
@@ -112,7 +115,10 @@ def write_dataset(
     Parameters
     ----------
     path:
-        The dataset folder. If it exists it is replaced only once the new one is complete.
+        The dataset folder, or a claim of it (:func:`exo_codmp.output_contract.claim_output`).
+        A path is claimed as command ``write_dataset``: it may be absent, empty or an earlier
+        ``write_dataset`` output (replaced only once the new one is complete); anything else
+        is refused (:class:`exo_codmp.output_contract.OutputRefused`).
     name:
         The dataset's ``name``.
     participants:
@@ -135,7 +141,8 @@ def write_dataset(
         doc["metadata"] = dict(metadata)
     doc["participants"] = [p.to_toml() for p in parts]
     doc["trials"] = [e.to_toml() for e in entries]
-    root = Path(path)
+    claim = as_claim(path, command="write_dataset")
+    root = claim.path
     validate_document(doc, str(root / TOML_NAME))
     try:
         toml_text = dumps_document(doc)
@@ -143,7 +150,7 @@ def write_dataset(
         raise FormatError(f"cannot be written as TOML: {err}", key="metadata") from err
     texts = [(e.file, _csv_text(t, e, float_format, root))
              for t, e in zip(news, entries, strict=True)]
-    with atomic_dir(root) as tmp:
+    with output_dir(claim) as tmp:
         for i, (file, text) in enumerate(texts, start=1):
             target = resolve_inside(tmp, file, TOML_NAME, f"trials[{i}].file")
             target.parent.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,9 @@
 """Writing an evaluation: ``rmse.csv`` (Table II), ``results.json``, model files, plots.
 
-The output folder is built beside its destination and swapped in only when complete
-(:func:`exo_codmp._atomic.atomic_dir`): a failed run leaves an existing folder untouched.
+The output folder is written under the output contract (:mod:`exo_codmp.output_contract`,
+``docs/outputs.md``): built beside its destination and swapped in only when complete, with a
+manifest; it replaces only an earlier ``fit`` output, and a failed run leaves an existing
+folder untouched.
 
 Folder layout::
 
@@ -12,6 +14,7 @@ Folder layout::
     DIR/models/pair{P}_trial{K}_{ID}.json   one per participant and trial
     DIR/plots/pair{P}_trial{K}_knee.png     force, measured knee vs Co-DMP vs baseline (Figs 4, 6)
     DIR/plots/pair{P}_force_rms.png         RMS interaction force per cycle per trial (Fig. 5)
+    DIR/.exo-codmp-manifest.json            what ``fit`` wrote (the output contract)
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from exo_codmp._atomic import atomic_dir
 from exo_codmp.evaluation.model_file import MODEL_FORMAT, MODEL_VERSION, PARTICIPANT_FORMAT
 from exo_codmp.evaluation.protocol import ROLES, EvaluationResult, learner_config
+from exo_codmp.output_contract import OutputClaim, as_claim, output_dir
 
 if TYPE_CHECKING:  # pragma: no cover
     from exo_codmp.dataset import Dataset
@@ -102,16 +105,21 @@ def _dump(obj: Any) -> str:
 
 
 def write_evaluation(
-    result: EvaluationResult, ds: Dataset, out: str | os.PathLike[str], *, plots: bool = True
+    result: EvaluationResult, ds: Dataset, out: str | os.PathLike[str] | OutputClaim, *,
+    plots: bool = True
 ) -> Path:
-    """Write the whole output folder ``out`` atomically; returns its path."""
+    """Write the whole output folder ``out`` atomically; returns its path.
+
+    ``out`` is a path (claimed as command ``fit`` with the dataset as input) or a claim
+    from :func:`exo_codmp.output_contract.claim_output`.
+    """
     model, per = model_documents(result, ds)
     texts = {"rmse.csv": rmse_csv_text(result),
              "results.json": json.dumps(result.to_json(), indent=1) + "\n",
              "model.json": _dump(model)}
     texts.update({k: _dump(v) for k, v in per.items()})
-    dest = Path(out)
-    with atomic_dir(dest) as tmp:
+    claim = as_claim(out, command="fit", inputs=(ds.root,))
+    with output_dir(claim) as tmp:
         for rel, text in texts.items():
             path = tmp / rel
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -126,4 +134,4 @@ def write_evaluation(
             for pair in sorted({t.pair for t in result.trials}):
                 plot_force_rms([t for t in result.trials if t.pair == pair],
                                tmp / "plots" / f"pair{pair}_force_rms.png")
-    return dest
+    return claim.path

@@ -25,7 +25,6 @@ from typing import IO, Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from exo_codmp._atomic import atomic_write_text
 from exo_codmp.errors import InputError
 from exo_codmp.evaluation.protocol import (
     ROLES,
@@ -37,6 +36,7 @@ from exo_codmp.evaluation.protocol import (
     rmse_over_cycles,
     scored_cycles,
 )
+from exo_codmp.output_contract import OutputClaim, claim_output, write_output_bytes
 
 __all__ = [
     "MAX_GRID",
@@ -230,7 +230,7 @@ def run_sweep(
     jobs: int = 1,
     clock: _Clock | None = None,
     progress: IO[str] | None = None,
-    out: str | os.PathLike[str] | None = None,
+    out: str | os.PathLike[str] | OutputClaim | None = None,
 ) -> SweepResult:
     """Evaluate the grid ``Q x L x c`` on every trial of ``dataset``.
 
@@ -249,7 +249,9 @@ def run_sweep(
     progress:
         Stream for the progress bar (``sys.stderr`` in the CLI), ``None`` for silence.
     out:
-        If given, the surface CSV is written there atomically.
+        If given, the surface CSV is written there under the output contract
+        (:mod:`exo_codmp.output_contract`; a path is claimed as command ``sweep``, the
+        dataset as input).
     """
     from exo_codmp.dataset import load_dataset
 
@@ -257,6 +259,8 @@ def run_sweep(
         raise InputError(f"jobs must be an integer >= 1, got {jobs!r}", key="--jobs")
     cfg = EvalConfig(cycles=cycles, method=method, learner=learner)  # validates
     ds = load_dataset(Path(dataset))
+    claim = out if isinstance(out, OutputClaim) or out is None else claim_output(
+        out, command="sweep", kind="file", inputs=(ds.root,))  # refused before the work
     path = str(Path(ds.root).resolve())
     trials = sorted((t.pair, t.trial) for t in ds.trials)
     if not trials:
@@ -303,8 +307,8 @@ def run_sweep(
                     store(pending.pop(fut), fut.result())
                     bar.step()
     res = SweepResult(Q=qg, L=lg, c=cg, cells=cells, rmse=rmse, elapsed_s=bar.elapsed())
-    if out is not None:
-        atomic_write_text(out, surface_csv_text(res))
+    if claim is not None:
+        write_output_bytes(claim, surface_csv_text(res).encode("utf-8"))
     return res
 
 

@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from exo_codmp._atomic import atomic_dir, atomic_write_text
+from exo_codmp._atomic import atomic_write_text
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import OutputClaim, as_claim, output_dir
 
 __all__ = ["SessionRecorder", "append_recorded_trial", "write_session"]
 
@@ -146,7 +147,7 @@ def session_json_text(session: Mapping[str, Any]) -> str:
 
 
 def write_session(
-    out_dir: str | Path,
+    out_dir: str | Path | OutputClaim,
     columns: Mapping[str, Any],
     *,
     session: Mapping[str, Any],
@@ -161,7 +162,8 @@ def write_session(
     Parameters
     ----------
     out_dir:
-        The folder to create (replaced atomically if it exists).
+        The folder to create, or a claim of it (the output contract, ``docs/outputs.md``;
+        a path is claimed as command ``session``).
     columns:
         ``{name: (n,) array}``; must contain what the dataset format needs (``time_s``,
         ``knee_p1_deg``, ``knee_p2_deg``, gait events per participant, optionally a force).
@@ -184,11 +186,11 @@ def write_session(
     ]
     trial_obj = NewTrial(pair=pair, trial=trial, columns=dict(columns),
                          comments=tuple(comments))
-    out = Path(out_dir)
-    with atomic_dir(out) as tmp:
+    claim = as_claim(out_dir, command="session")
+    with output_dir(claim) as tmp:
         write_dataset(tmp, name=name, participants=parts, trials=[trial_obj])
         (tmp / "session.json").write_text(session_json_text(session), encoding="utf-8")
-    return out
+    return claim.path
 
 
 def append_recorded_trial(

@@ -34,11 +34,11 @@ import json
 import math
 import os
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from exo_codmp.output_contract import OutputClaim
 from sim_bench.synth.dyad import TrialEvents, TrialSim, WalkerParams, simulate_trial
 
 __all__ = [
@@ -232,10 +232,14 @@ def synthesize(cfg: SynthConfig) -> SynthDataset:
     return SynthDataset(cfg, participants, trials, sims, gt)
 
 
-def write_synth(out: str | os.PathLike[str], cfg: SynthConfig) -> SynthDataset:
-    """Synthesise and write the dataset folder ``out`` (atomically) with its ground truth."""
-    from exo_codmp._atomic import atomic_dir
+def write_synth(out: str | os.PathLike[str] | OutputClaim, cfg: SynthConfig) -> SynthDataset:
+    """Synthesise and write the dataset folder ``out`` (atomically) with its ground truth.
+
+    ``out`` is a path (claimed as command ``synth``: absent, empty or an earlier ``synth``
+    output) or a claim (:func:`exo_codmp.output_contract.claim_output`).
+    """
     from exo_codmp.dataset import write_dataset
+    from exo_codmp.output_contract import as_claim, output_dir
 
     ds = synthesize(cfg)
     gt_text = json.dumps(ds.ground_truth, separators=(",", ":")) + "\n"
@@ -246,12 +250,12 @@ def write_synth(out: str | os.PathLike[str], cfg: SynthConfig) -> SynthDataset:
             d.pop("notes", None)
         d["comments"] = (f"synthetic, sim_bench.synth, seed {cfg.seed}",)
         trials.append(d)
-    dest = Path(out)
+    claim = as_claim(out, command="synth")
     meta = {"generator": "sim_bench.synth", "seed": cfg.seed, "fs_hz": cfg.fs_hz,
             "duration_s": cfg.duration_s, "cadence_change": cfg.cadence_change,
             "force_spike": cfg.force_spike, "ground_truth": GROUND_TRUTH_FILE}
     # The dataset and its ground truth appear together or not at all.
-    with atomic_dir(dest) as tmp:
+    with output_dir(claim) as tmp:
         write_dataset(tmp, name=cfg.name, participants=ds.participants, trials=trials,
                       description="Synthetic three-legged walking (sim_bench.synth); "
                       "true phases, cadences, heel strikes and noiseless knees in "

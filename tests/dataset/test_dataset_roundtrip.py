@@ -146,7 +146,8 @@ def test_rewriting_a_dataset_is_atomic(tmp_path: Path) -> None:
     write_dataset(root, name="second", participants=PAIR1,
                   trials=[{"pair": 1, "trial": 2, "columns": cols}])
     assert load_dataset(root).name == "second"
-    assert sorted(p.name for p in root.iterdir()) == ["dataset.toml", "pair1_trial2.csv"]
+    assert sorted(p.name for p in root.iterdir()) == [".exo-codmp-manifest.json", "dataset.toml",
+                                                     "pair1_trial2.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
 
 
@@ -176,7 +177,8 @@ def test_append_trial(tmp_path: Path) -> None:
     (root / "pair2_trial2.csv").write_text("half")
     append_trial(root, NewTrial(pair=2, trial=2, columns=cols))
     assert load_dataset(root).read_trial(2, 2).t_s.size == cols["time_s"].size
-    assert not [p for p in root.iterdir() if p.name.startswith(".")]
+    assert not [p for p in root.iterdir()
+                if p.name.startswith(".") and p.name != ".exo-codmp-manifest.json"]
 
 
 def test_a_60_s_1_khz_trial_round_trips(tmp_path: Path) -> None:

@@ -68,12 +68,15 @@ def test_fit_subprocess_writes_models_and_plots(
     assert proc.returncode == 0, proc.stderr
     _check_doc(json.loads(proc.stdout), str(data), 5, 4)
     names = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
-    assert names == sorted([
+    written = sorted([
         "model.json", "results.json", "rmse.csv",
         "models/pair1_trial1_11.json", "models/pair1_trial1_12.json",
         "models/pair1_trial2_11.json", "models/pair1_trial2_12.json",
         "plots/pair1_trial1_knee.png", "plots/pair1_trial2_knee.png",
         "plots/pair1_force_rms.png"])
+    assert names == sorted([*written, ".exo-codmp-manifest.json"])
+    manifest = json.loads((out / ".exo-codmp-manifest.json").read_text())
+    assert manifest["command"] == "fit" and sorted(manifest["files"]) == written
     for png in out.glob("plots/*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     model = load_model(out / "model.json")
@@ -102,7 +105,8 @@ def test_fit_refuses_unusable_trials_and_leaves_output_alone(
     out = outdir / "out"
     out.mkdir(parents=True)
     (out / "precious.txt").write_text("keep")
-    rc = main(["fit", str(data), "--out", str(out), "--json"])
+    # --force passes the output check; the bad trial still leaves the folder as it was
+    rc = main(["fit", str(data), "--out", str(out), "--json", "--force"])
     captured = capsys.readouterr()
     assert rc == 2
     assert captured.out == ""

@@ -57,8 +57,9 @@ def test_written_files_are_byte_identical_for_a_seed(tmp_path: Path) -> None:
         assert main(["synth", str(tmp_path / name), "--pairs", "1", "--trials", "1",
                      "--seed", "5", "--duration", "5"]) == 0
     files = sorted(p.name for p in (tmp_path / "a").iterdir())
-    assert files == sorted(["dataset.toml", "pair1_trial1.csv", GROUND_TRUTH_FILE])
-    for f in files:
+    assert files == sorted([".exo-codmp-manifest.json", "dataset.toml", "pair1_trial1.csv",
+                            GROUND_TRUTH_FILE])
+    for f in files[1:]:  # the manifest carries the time it was written
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
 
 
