@@ -60,6 +60,10 @@ __all__ = [
 MANIFEST_NAME = ".exo-codmp-manifest.json"
 MANIFEST_FORMAT = "exo-codmp/output-manifest"
 MANIFEST_VERSION = 1
+# where every temporary beside an output is made (the boundary the tests inject faults at)
+_mkdtemp = tempfile.mkdtemp
+_mkstemp = tempfile.mkstemp
+
 #: The ``--force`` option's help, the same for every command.
 FORCE_HELP = ("replace an output this command did not make: the old one is moved aside to "
               "NAME.bak-<UTC time> next to it, never deleted (docs/outputs.md)")
@@ -82,24 +86,37 @@ class OutputRefused(InputError):
 class OutputPathError(InputError):
     """The output path cannot be written (read-only, permission...): exit status 2."""
 
+    cause: OSError
+
 
 class OutputWriteError(ExoCodmpError, OSError):
     """Writing the output failed for another reason (disk full, I/O error): exit status 1."""
+
+    cause: OSError
 
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def _os_error(err: OSError, dest: Path) -> ExoCodmpError:
+def _os_error(err: BaseException, dest: Path) -> OutputPathError | OutputWriteError:
+    """The one-line error for ``err`` met while writing ``dest`` (an error of a writer
+    nested inside this one is named again after the outer destination)."""
+    if isinstance(err, (OutputPathError, OutputWriteError)):
+        err = err.cause
+    assert isinstance(err, OSError)
     why = _one_line(err.strerror or str(err))
+    out: OutputPathError | OutputWriteError
     if err.errno in (errno.ENOSPC, errno.EDQUOT):
-        return OutputWriteError(f"{dest}: cannot write the output: {why} (disk full?); "
-                                "nothing was written, free some space or choose another path")
-    if err.errno in _PATH_ERRNOS:
-        return OutputPathError(f"cannot write the output here: {why}; nothing was written, "
-                               "choose a writable path", source=str(dest))
-    return OutputWriteError(f"{dest}: cannot write the output: {why}; nothing was written")
+        out = OutputWriteError(f"{dest}: cannot write the output: {why} (disk full?); "
+                               "nothing was written, free some space or choose another path")
+    elif err.errno in _PATH_ERRNOS:
+        out = OutputPathError(f"cannot write the output here: {why}; nothing was written, "
+                              "choose a writable path", source=str(dest))
+    else:
+        out = OutputWriteError(f"{dest}: cannot write the output: {why}; nothing was written")
+    out.cause = err
+    return out
 
 
 # ------------------------------------------------------------------------------- claiming
@@ -436,6 +453,27 @@ def _write_fsync(path: Path, data: bytes) -> None:
         os.fsync(fh.fileno())
 
 
+def _is_write_error(err: BaseException, dest: Path) -> bool:
+    """Whether ``err`` (raised while an output was being written) is about writing it: a
+    nested writer's error, a full or read-only file system, or a file beside ``dest``.
+    Anything else (a bus's socket error during a logged run...) passes through unchanged."""
+    if isinstance(err, (OutputPathError, OutputWriteError)):
+        return True
+    if not isinstance(err, OSError) or isinstance(err, ExoCodmpError):
+        return False
+    if err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+        return True
+    name = err.filename
+    parent = str(dest.absolute().parent)
+    return isinstance(name, str) and os.path.abspath(name).startswith(parent)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _make_parent(dest: Path) -> list[Path]:
     """Create ``dest``'s missing parent folders; return them (outermost first)."""
     missing: list[Path] = []
@@ -477,7 +515,8 @@ def output_dir(
     made: list[Path] = []
     try:
         made = _make_parent(dest)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+        tmp = Path(_mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+        os.chmod(tmp, 0o777 & ~_umask())  # as mkdir would make it (mkdtemp: 0700)
     except OSError as err:
         _remove_made(made)
         raise _os_error(err, dest) from err
@@ -491,7 +530,7 @@ def output_dir(
     except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
         _remove_made(made)
-        if isinstance(err, OSError) and not isinstance(err, ExoCodmpError):
+        if _is_write_error(err, dest):
             raise _os_error(err, dest) from err
         raise
 
@@ -511,7 +550,7 @@ def _swap_in(tmp: Path, dest: Path, now: OutputClaim) -> None:
         os.replace(tmp, dest)  # onto nothing, or onto an empty folder
         return
     # our own earlier output: move it aside, swap, then remove its listed files
-    old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
+    old = Path(_mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=dest.parent))
     os.rmdir(old)
     os.rename(dest, old)
     try:
@@ -538,9 +577,10 @@ def output_file(
     made: list[Path] = []
     try:
         made = _make_parent(dest)
-        fd, name = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=f".tmp{dest.suffix}",
+        fd, name = _mkstemp(prefix=f".{dest.name}.", suffix=f".tmp{dest.suffix}",
                                     dir=dest.parent)
         os.close(fd)
+        os.chmod(name, 0o666 & ~_umask())  # as open() would make it (mkstemp: 0600)
     except OSError as err:
         _remove_made(made)
         raise _os_error(err, dest) from err
@@ -552,10 +592,11 @@ def output_file(
             os.fsync(fh.fileno())
         doc = _manifest_doc(claim.command, {dest.name: {"size": tmp.stat().st_size,
                                                         "sha256": _sha256(tmp)}})
-        fd, sname = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp",
+        fd, sname = _mkstemp(prefix=f".{dest.name}.", suffix=".tmp",
                                      dir=dest.parent)
         os.close(fd)
         side_tmp = Path(sname)
+        os.chmod(side_tmp, 0o666 & ~_umask())
         _write_fsync(side_tmp, (json.dumps(doc, indent=1) + "\n").encode())
         now = claim.recheck()
         backup = _backup(dest, announce=False) if now.state == "foreign" else None
@@ -573,7 +614,7 @@ def output_file(
     except BaseException as err:
         _unlink_quiet(tmp, side_tmp)
         _remove_made(made)
-        if isinstance(err, OSError) and not isinstance(err, ExoCodmpError):
+        if _is_write_error(err, dest):
             raise _os_error(err, dest) from err
         raise
 

@@ -55,6 +55,10 @@ def _table2(result: Any) -> str:
     return "\n".join(lines)
 
 
+def _num(v: Any) -> str:
+    return "n/a" if v is None else f"{v:.3f}"
+
+
 def _plots(arrays: dict[str, Any], summary: dict[str, Any], out: Path) -> list[str]:
     import matplotlib
 
@@ -160,8 +164,9 @@ def run(args: argparse.Namespace) -> int:
             "## Table II (synthetic dyad dataset, `--method paper`)", "", "```", table, "```",
             "", "Fit outputs: `fit/` (rmse.csv, model.json, plots). Dataset: `dataset/`.", "",
             f"## Bench: nominal scenario, {args.duration:g} s, lockstep", "",
-            f"- tracking RMSE: {summary['tracking_rmse_deg']:.3f} deg",
-            f"- RMS interaction torque, first / last cycle: {per[0]:.3f} / {per[-1]:.3f} N·m",
+            f"- tracking RMSE: {_num(summary['tracking_rmse_deg'])} deg",
+            "- RMS interaction torque, first / last cycle: "
+            + (f"{per[0]:.3f} / {per[-1]:.3f} N·m" if per else "n/a (no complete cycle)"),
             f"- max |commanded torque|: {summary['max_abs_torque_nm']:.3f} N·m "
             f"(limit {summary['torque_limit_nm']:g}), violations "
             f"{summary['torque_limit_violations']}",
