@@ -523,3 +523,55 @@ def test_demo_rerun_and_force_as_a_user_runs_them(tmp_path: Path) -> None:
     assert str(backups[0].name) in p.stderr
     assert sorted(q.name for q in tmp_path.iterdir()) == sorted(
         ["exo-codmp-demo", backups[0].name])
+
+
+def test_record_force_moves_a_users_folder_aside(world: dict[str, Path], tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    folder = _user_folder(tmp_path / "results")
+    rc, err = run_cli([*_record(str(folder), world, trial=1), "--force"], capsys)
+    assert rc not in (0, 2), err  # nobody answers
+    (backup,) = [p for p in tmp_path.iterdir() if p.name.startswith("results.bak-")]
+    assert (backup / "NOTES.txt").read_bytes() == b"the user's notes \x00\xff\n"
+    assert f"aside to {backup}" in err
+    assert (folder / "dataset.toml").is_file()  # the new (empty) dataset
+
+
+# ------------------------------------------------------------------- the library itself
+def test_make_room_removes_only_listed_files_and_backs_up_the_rest(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    with output_dir(out, command="t") as tmp:
+        (tmp / "a.txt").write_text("a")
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "b.txt").write_text("b")
+    claim = claim_output(out, command="t")
+    assert claim.state == "ours"
+    assert claim.make_room() is None and not out.exists()
+    _user_folder(out)
+    with pytest.raises(OutputRefused):
+        claim_output(out, command="t")
+    backup = claim_output(out, command="t", force=True).make_room()
+    assert backup is not None and (backup / "NOTES.txt").is_file() and not out.exists()
+
+
+def test_backups_never_collide(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _user_folder(tmp_path / "o")
+    for i in range(3):  # within one second: the same time stamp, -1 and -2 appended
+        (tmp_path / "o" / f"mine{i}").write_text("user")
+        with output_dir(claim_output(tmp_path / "o", command="t", force=True)) as tmp:
+            (tmp / "x").write_text(str(i))
+    backups = sorted(p.name for p in tmp_path.iterdir() if ".bak-" in p.name)
+    assert len(backups) == 3 and len(set(backups)) == 3
+    assert capsys.readouterr().err.count("moved the existing") == 3
+
+
+def test_a_symbolic_link_is_not_an_output_to_follow(tmp_path: Path) -> None:
+    target = _user_folder(tmp_path / "real")
+    (tmp_path / "link").symlink_to(target)
+    (tmp_path / "flink").symlink_to(target / "NOTES.txt")
+    with pytest.raises(OutputRefused, match="symbolic link"):
+        claim_output(tmp_path / "link", command="t")
+    with pytest.raises(OutputRefused, match="symbolic link"):
+        claim_output(tmp_path / "flink", command="t", kind="file")
+    backup = claim_output(tmp_path / "link", command="t", force=True).make_room()
+    assert backup is not None and backup.is_symlink()  # the link moved, its target untouched
+    assert (target / "NOTES.txt").read_bytes() == b"the user's notes \x00\xff\n"
