@@ -496,9 +496,9 @@ def test_real_read_only_and_full_file_systems(world: dict[str, Path], tmp_path: 
 
 # ------------------------------------------------------------------------- subprocess
 @pytest.mark.slow
-def test_demo_rerun_and_force_as_a_user_runs_them(tmp_path: Path) -> None:
-    """``exo-codmp demo`` twice in a folder (the second replaces its own report), then on a
-    report the user added a file to (refused), then with --force (moved aside)."""
+def test_demo_as_a_user_runs_it(tmp_path: Path) -> None:
+    """``exo-codmp demo`` in a fresh folder; its report is its own (a rerun would replace
+    it); a file the user adds makes it refused; --force moves it aside."""
     env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
     base = [sys.executable, "-m", "exo_codmp", "demo", "--duration", "0.5", "--pairs", "1",
             "--trials", "2"]
@@ -507,12 +507,11 @@ def test_demo_rerun_and_force_as_a_user_runs_them(tmp_path: Path) -> None:
         return subprocess.run([*base, *extra], cwd=tmp_path, capture_output=True, text=True,
                               env=env, timeout=300, check=False)
 
-    assert demo().returncode == 0
-    report = tmp_path / "exo-codmp-demo"
-    assert (report / MANIFEST_NAME).is_file()
     p = demo()
     assert p.returncode == 0, p.stderr
+    report = tmp_path / "exo-codmp-demo"
     assert sorted(q.name for q in tmp_path.iterdir()) == ["exo-codmp-demo"]
+    assert claim_output(report, command="demo").state == "ours"  # what a rerun checks
     (report / "my-notes.md").write_text("keep me")
     p = demo()
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "exo-codmp-demo" in p.stderr
@@ -575,3 +574,15 @@ def test_a_symbolic_link_is_not_an_output_to_follow(tmp_path: Path) -> None:
     backup = claim_output(tmp_path / "link", command="t", force=True).make_room()
     assert backup is not None and backup.is_symlink()  # the link moved, its target untouched
     assert (target / "NOTES.txt").read_bytes() == b"the user's notes \x00\xff\n"
+
+
+def test_force_over_a_plain_file_leaves_no_hidden_old(world: dict[str, Path], tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    # issue 13: demo left `.exo-codmp-demo.*.old` behind where its name was a plain file
+    out = tmp_path / "o"
+    out.write_bytes(b"a user's file\n")
+    rc, err = run_cli([*COMMANDS["synth"][1](str(out), world), "--force"], capsys)
+    assert rc == 0, err
+    (backup,) = [p for p in tmp_path.iterdir() if p.name != "o"]
+    assert backup.name.startswith("o.bak-") and backup.read_bytes() == b"a user's file\n"
+    assert (out / "dataset.toml").is_file()
