@@ -577,8 +577,10 @@ def output_file(
     made: list[Path] = []
     try:
         made = _make_parent(dest)
-        fd, name = _mkstemp(prefix=f".{dest.name}.", suffix=f".tmp{dest.suffix}",
-                                    dir=dest.parent)
+        # ".x_asc_XXXX_tmp.asc": the name's own dots hidden, so python-can's logger sees
+        # exactly the suffixes it picks the format from (two for a ".asc.gz")
+        fd, name = _mkstemp(prefix=f".{dest.name.replace('.', '_')}_",
+                            suffix=f"_tmp{_format_suffix(dest)}", dir=dest.parent)
         os.close(fd)
         os.chmod(name, 0o666 & ~_umask())  # as open() would make it (mkstemp: 0600)
     except OSError as err:
@@ -617,6 +619,14 @@ def output_file(
         if _is_write_error(err, dest):
             raise _os_error(err, dest) from err
         raise
+
+
+def _format_suffix(path: Path) -> str:
+    """The suffix a logger reads the format from: ``.asc``, or ``.asc.gz`` for a compressed
+    one (python-can looks at the suffix before ``.gz``)."""
+    if path.suffix.lower() == ".gz" and len(path.suffixes) >= 2:
+        return "".join(path.suffixes[-2:])
+    return path.suffix
 
 
 def _unlink_quiet(*paths: Path | None) -> None:

@@ -24,7 +24,13 @@ from pathlib import Path
 import pytest
 
 from exo_codmp.cli import main
-from exo_codmp.output_contract import MANIFEST_NAME, OutputRefused, claim_output, output_dir
+from exo_codmp.output_contract import (
+    MANIFEST_NAME,
+    OutputRefused,
+    claim_output,
+    output_dir,
+    output_file,
+)
 from sim_bench.synth import SynthConfig, write_synth
 
 REPO = Path(__file__).resolve().parents[1]
@@ -586,3 +592,17 @@ def test_force_over_a_plain_file_leaves_no_hidden_old(world: dict[str, Path], tm
     (backup,) = [p for p in tmp_path.iterdir() if p.name != "o"]
     assert backup.name.startswith("o.bak-") and backup.read_bytes() == b"a user's file\n"
     assert (out / "dataset.toml").is_file()
+
+
+@pytest.mark.parametrize("name", ["x.asc", "x.asc.gz", "x.log", "x.blf", "x.csv"])
+def test_a_can_log_keeps_its_format_through_the_temporary(tmp_path: Path, name: str) -> None:
+    import can
+
+    with output_file(tmp_path / name, command="bench") as tmp:
+        log = can.Logger(str(tmp))
+        log(can.Message(arbitration_id=0x141, data=b"\x01\x02", timestamp=1.0))
+        log.stop()
+    (msg,) = list(can.LogReader(str(tmp_path / name)))
+    assert msg.arbitration_id == 0x141 and bytes(msg.data) == b"\x01\x02"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f".{name}.exo-codmp-manifest.json",
+                                                         name]
