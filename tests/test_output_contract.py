@@ -353,7 +353,7 @@ FAILURES = {
 @pytest.mark.parametrize("failure", list(FAILURES))
 @pytest.mark.parametrize("cmd", ["fit --out", "sweep --out", "synth", "bench --record",
                                  "bench --can-log", "can decode --out", "record --out",
-                                 "demo"])
+                                 "run --record", "demo"])
 def test_write_failure_leaves_nothing_and_says_so(
     cmd: str, failure: str, world: dict[str, Path], tmp_path: Path,
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
