@@ -32,6 +32,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import sys
 import tempfile
 import time
@@ -225,7 +226,7 @@ def _sha256(path: Path) -> str:
 def _read_manifest(path: Path) -> dict[str, Any] | None:
     try:
         st = os.lstat(path)
-        if not _is_regular(st.st_mode) or st.st_size > _MANIFEST_MAX_BYTES:
+        if not stat.S_ISREG(st.st_mode) or st.st_size > _MANIFEST_MAX_BYTES:
             return None
         doc = json.loads(path.read_bytes().decode("utf-8"))
     except (OSError, ValueError, RecursionError):
@@ -236,12 +237,6 @@ def _read_manifest(path: Path) -> dict[str, Any] | None:
     return doc
 
 
-def _is_regular(mode: int) -> bool:
-    import stat
-
-    return stat.S_ISREG(mode)
-
-
 def _matches(path: Path, entry: Any) -> bool:
     if not isinstance(entry, dict):
         return False
@@ -249,7 +244,7 @@ def _matches(path: Path, entry: Any) -> bool:
         st = os.lstat(path)
     except OSError:
         return False
-    if not _is_regular(st.st_mode) or st.st_size != entry.get("size"):
+    if not stat.S_ISREG(st.st_mode) or st.st_size != entry.get("size"):
         return False
     try:
         return _sha256(path) == entry.get("sha256")
@@ -312,16 +307,14 @@ def claim_output(
         return OutputClaim(dest, command, kind, force, ins, "dataset")  # appended to
     if kind != "file" or dest.is_dir():
         _refuse_current_folder(dest)
-    way_out = ("give a new path, or --force to move it aside to a backup"
-               if not force else "")
-
     def claim(state: str) -> OutputClaim:
         return OutputClaim(dest, command, kind, force, ins, state)
 
     def foreign(why: str) -> OutputClaim:
         if force:
             return claim("foreign")
-        raise OutputRefused(f"{why}: refusing to replace it; {way_out}", source=str(dest))
+        raise OutputRefused(f"{why}: refusing to replace it; give a new path, or --force to "
+                            "move it aside to a backup", source=str(dest))
 
     if not os.path.lexists(dest):
         return claim("absent")  # (a stale sidecar alone is harmless: it is replaced)
