@@ -55,6 +55,7 @@ __all__ = [
     "claim_output",
     "output_dir",
     "output_file",
+    "write_manifest",
     "write_output_bytes",
 ]
 
@@ -143,9 +144,10 @@ class OutputClaim:
                             inputs=self.inputs, force=self.force)
 
     def make_room(self) -> Path | None:
-        """Leave the path absent (for outputs written in place, e.g. streamed): our own
-        earlier output is removed (its listed files only), anything else moved to a backup
-        (only when forced). Returns the backup's path, if one was made."""
+        """Leave the path absent (for outputs written in place, e.g. streamed; finish them
+        with :func:`write_manifest`): our own earlier output is removed (its listed files
+        only), anything else moved to a backup (only when forced). Returns the backup's
+        path, if one was made."""
         now = self.recheck()
         if now.state in ("absent", "dataset"):
             return None
@@ -526,6 +528,28 @@ def output_dir(
         if _is_write_error(err, dest):
             raise _os_error(err, dest) from err
         raise
+
+
+def write_manifest(claim: OutputClaim) -> Path:
+    """Write the manifest of a folder written in place (after :meth:`OutputClaim.make_room`,
+    e.g. a recording streamed as it goes), listing every file now in it; returns its path.
+    Until it is written the folder is nobody's output: a rerun refuses it (a crashed
+    recording is kept)."""
+    folder = claim.path
+    try:
+        doc = _manifest_doc(claim.command, _list_files(folder))
+        fd, name = _mkstemp(prefix=f".{MANIFEST_NAME}.", suffix=".tmp", dir=folder)
+        os.close(fd)
+        try:
+            os.chmod(name, 0o666 & ~_umask())
+            _write_fsync(Path(name), (json.dumps(doc, indent=1) + "\n").encode())
+            os.replace(name, folder / MANIFEST_NAME)
+        except BaseException:
+            _unlink_quiet(Path(name))
+            raise
+    except OSError as err:
+        raise _os_error(err, folder) from err
+    return folder / MANIFEST_NAME
 
 
 def _swap_in(tmp: Path, dest: Path, now: OutputClaim) -> None:

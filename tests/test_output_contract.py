@@ -606,3 +606,20 @@ def test_a_can_log_keeps_its_format_through_the_temporary(tmp_path: Path, name: 
     assert msg.arbitration_id == 0x141 and bytes(msg.data) == b"\x01\x02"
     assert sorted(p.name for p in tmp_path.iterdir()) == [f".{name}.exo-codmp-manifest.json",
                                                          name]
+
+
+def test_an_output_written_in_place_is_ours_once_its_manifest_is_written(
+    tmp_path: Path,
+) -> None:
+    from exo_codmp.output_contract import write_manifest
+
+    out = tmp_path / "session"
+    claim = claim_output(out, command="run")
+    claim.make_room()
+    out.mkdir()
+    (out / "trial.csv").write_text("time_s\n0.0\n")  # streamed as it goes
+    with pytest.raises(OutputRefused, match="no manifest"):  # a crash: kept, not replaced
+        claim_output(out, command="run")
+    write_manifest(claim)  # the clean stop
+    assert claim_output(out, command="run").state == "ours"
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "trial.csv"]
