@@ -20,7 +20,12 @@ reference while ACTIVE, RMS interaction torque per gait cycle, torque-limit viol
 (commanded and applied by the emulated firmware), deadline misses and tick latency, real-time
 factor, faults injected and detected, safe-stop latency, frames, the final state, plus
 scenario-specific figures (reference shift after a sensor spike, recovery after a cadence
-change) and each scenario expectation checked (``checks``). Exit status 1 if a check fails.
+change) and each scenario expectation checked (``checks``).
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`, :func:`bench_exit`): 0 every check passed and no
+fault the scenario does not expect latched; 3 the controller never enabled; 4 an unexpected
+fault latched; 5 a check failed; 130/143 stopped cleanly by SIGINT/SIGTERM; 2 a bad argument.
+The last line (stderr) names the outcome; ``--json`` keeps stdout one JSON object.
 """
 
 from __future__ import annotations
@@ -39,9 +44,10 @@ from typing import Any
 import numpy as np
 
 from exo_codmp.build_info import compiled_core
+from exo_codmp.cli.exit_codes import ExitCode, finish, session_exit
 from exo_codmp.errors import InputError
 
-__all__ = ["BenchRun", "default_model_path", "register", "run", "run_bench"]
+__all__ = ["BenchRun", "bench_exit", "default_model_path", "register", "run", "run_bench"]
 
 _HERE = Path(__file__).resolve().parent
 #: Bundled model: ``exo-codmp synth`` (1 pair, 3 trials, seed 0) fitted with ``--method paper``.
@@ -384,6 +390,8 @@ def _summarize(scenario: Any, ctl: Any, bench: Any, truth: _TruthLog, res: Any, 
                     "exit_motor_mode_acknowledged": stop_info.get("exit_acknowledged"),
                     "state_after": s["final_state"]},
         "reenables": s["reenables"],
+        "enable_failed": ctl.enable_failed,
+        "startup": s["startup"],
         "realtime": res.realtime.to_dict(),
         "reference": s["reference"],
     }
@@ -498,8 +506,8 @@ def _checks(scenario: Any, s: dict[str, Any], *, as_fast_as_possible: bool = Tru
             v = s["tracking_rmse_deg"]
             check(key, v, v is not None and v <= limit, limit)
         elif key == "interaction_rms_last5_over_first5_max":
-            v = s["interaction_rms_last5_over_first5"]
-            check(key, v, v is not None and v <= limit, limit)
+            v = s["interaction_rms_last5_over_first5"]  # None: fewer than 10 gait cycles
+            check(key, v, None if v is None else v <= limit, limit)
         elif key == "torque_limit_violations_max":
             check(key, s["torque_limit_violations"], s["torque_limit_violations"] <= limit, limit)
         elif key == "realtime_factor_min":
@@ -731,6 +739,8 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
         "compiled_core": compiled_core(),  # the realtime factor depends on it
             "faults_injected": extra["faults_injected"],
             "faults_detected": s["faults_detected"],
+            "enable_failed": ctl.enable_failed,
+            "startup": s["startup"],
             "safe_stop_latency_ms": None,
             "frames_sent": s["frames_sent"], "frames_received": s["frames_received"],
             "frames_lost": int(tr["link_dropped"][0]),
@@ -877,8 +887,31 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(_jsonable(s)))
     else:
         print_summary(s)
+    code, detail = bench_exit(sc, s)
+    return finish("bench", code, f"{sc.name}: {detail}")
+
+
+def bench_exit(scenario: Any, s: dict[str, Any]) -> tuple[ExitCode, str]:
+    """The exit status of a bench run (:mod:`exo_codmp.cli.exit_codes`) and its detail.
+
+    ENABLE_FAILED: the controller never enabled; FAULT_LATCHED: a fault latched in a scenario
+    that expects none (no ``fault_expected``: an expected fault is judged by its check);
+    CHECK_FAILED: a scenario expectation failed; a clean stop on a signal: 130/143."""
+    expected = "fault_expected" in dict(scenario.expectations)
+    faults = [] if expected else [(f["reason"], f["t_s"]) for f in s["faults_detected"]]
     failed = [k for k, c in s.get("checks", {}).items() if c["pass"] is False]
-    return 1 if failed else 0
+    stop = (s.get("stopped") or {}).get("reason")
+    code, detail = session_exit(stop_reason=stop, enable_failed=s.get("enable_failed"),
+                                faults=faults, checks_failed=failed)
+    if code == ExitCode.OK:
+        judged = sum(1 for c in s.get("checks", {}).values() if c["pass"] is not None)
+        detail = f"{judged} checks passed"
+        if expected:
+            names = sorted({f["reason"] for f in s["faults_detected"]})
+            detail += f"; expected faults latched: {', '.join(names) or 'none'}"
+        else:
+            detail += ", no fault"
+    return code, detail
 
 
 def _rebuild_argv(args: argparse.Namespace) -> list[str]:

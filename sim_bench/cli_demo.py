@@ -7,6 +7,11 @@
    the fit outputs, the bench summary and session recording, and three plots
    (knee reference vs the wearer's knee, interaction torque per gait cycle, commanded torque
    against its limit), plus ``README.md`` with the figures.
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`): that of the bench step
+(:func:`sim_bench.cli_bench.bench_exit`: 0 every check passed and no fault latched, 3 never
+enabled, 4 a fault latched, 5 a check failed); the report is written in every case. 2 a bad
+argument. The last line names the outcome.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from exo_codmp.cli.exit_codes import finish
 from exo_codmp.errors import InputError
 
 __all__ = ["register", "run"]
@@ -116,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.evaluation import EvalConfig, evaluate_dataset, write_evaluation
     from exo_codmp.runtime.recorder import session_json_text
     from sim_bench import load_scenario
-    from sim_bench.cli_bench import _jsonable, print_summary, run_bench
+    from sim_bench.cli_bench import _jsonable, bench_exit, print_summary, run_bench
     from sim_bench.synth import SynthConfig, write_synth
 
     if not (args.duration > 0):
@@ -169,4 +175,5 @@ def run(args: argparse.Namespace) -> int:
         ]
         (tmp / "README.md").write_text("\n".join(readme), encoding="utf-8")
     print(f"wrote {out}/ in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    return 0
+    code, detail = bench_exit(sc, summary)
+    return finish("demo", code, f"bench {sc.name}: {detail}; report in {out}/")

@@ -8,6 +8,14 @@
 
 ``--interface udp_multicast`` is refused outside a private network namespace (one line on
 stderr, exit status 2): run it through ``sim_bench.netns.run_in_netns``.
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`): 0 ran to ``--duration`` (the scenario's or the
+trial's end); 130/143 stopped cleanly on SIGINT/SIGTERM; 2 a bad argument. The last line names
+the outcome. ``sim actuator`` and ``sim leg`` ask for SCHED_FIFO (priority 40, below the
+controller's 50) and freeze the garbage collector, as the bench's own device process does:
+an emulated device stands in for hardware with its own processor, and on a loaded machine a
+normal-priority emulator is starved for tens of ms, which the controller rightly reads as
+stale devices (measured: ``benchmarks/startup.py``). Tried, never required.
 """
 
 from __future__ import annotations
@@ -18,10 +26,15 @@ import signal
 import sys
 from typing import Any
 
+from exo_codmp.cli.exit_codes import ExitCode, finish, signal_exit_code
 from exo_codmp.errors import InputError
 
 __all__ = ["register", "run_actuator", "run_leg", "run_rig"]
 
+#: SCHED_FIFO priority the emulators ask for (tried, never required): below the controller's
+#: default 50, above every normal process, so a loaded machine does not starve the emulated
+#: devices (real ones have their own processors)
+_SIM_RT_PRIORITY = 40
 _PENDULUM_MASS_KG = 2.0
 _PENDULUM_LENGTH_M = 0.3
 
@@ -87,6 +100,7 @@ class _Stop:
 
     def __init__(self) -> None:
         self.stop = False
+        self.signum: int | None = None
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> _Stop:
@@ -99,6 +113,14 @@ class _Stop:
 
     def _handle(self, signum: int, frame: Any) -> None:
         self.stop = True
+        if self.signum is None:
+            self.signum = signum
+
+    def finish(self, command: str, detail: str) -> int:
+        """The last line and the exit status: 0, or the signal's when one stopped us."""
+        if self.signum is None:
+            return finish(command, ExitCode.OK, detail, stopped=True)
+        return finish(command, signal_exit_code(self.signum), detail, stopped=True)
 
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
@@ -108,6 +130,7 @@ class _Stop:
 def run_actuator(args: argparse.Namespace) -> int:
     from exo_codmp.hw.profiles import load_actuator_profile
     from exo_codmp.runtime.clock import MonotonicClock
+    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
     from sim_bench.firmware import ActuatorEmulator, FirmwareParams
     from sim_bench.transports import open_bench_bus
 
@@ -125,7 +148,7 @@ def run_actuator(args: argparse.Namespace) -> int:
     tick, sub = 1e-3, 10
     own: dict[tuple[int, bytes], int] = {}
     try:
-        with _Stop() as stop:
+        with _Stop() as stop, realtime_priority(_SIM_RT_PRIORITY) as rt, gc_frozen():
             t0 = clock.now()
             next_tick = t0 + tick
             while not stop.stop:
@@ -156,7 +179,7 @@ def run_actuator(args: argparse.Namespace) -> int:
     c = emu.counters
     print(f"sim actuator {profile.name} id {emu.motor_id}: {c.frames_rx} frames received, "
           f"{c.replies} replies, {c.timeouts} watchdog timeouts", file=sys.stderr)
-    return 0
+    return stop.finish("sim actuator", f"{clock.now() - t0:.1f} s{_rt_note(rt)}")
 
 
 def run_rig(args: argparse.Namespace) -> int:
@@ -176,11 +199,12 @@ def run_rig(args: argparse.Namespace) -> int:
         bus.shutdown()
     print(f"sim rig: pair {args.pair} trial {args.trial}: {sent} frames in "
           f"{streamer.duration_s:.2f} s of trial", file=sys.stderr)
-    return 0
+    return finish("sim rig", ExitCode.OK, "end of the trial", stopped=True)
 
 
 def run_leg(args: argparse.Namespace) -> int:
     from exo_codmp.runtime.clock import MonotonicClock
+    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
     from sim_bench.bench import Bench
     from sim_bench.scenario import load_scenario
 
@@ -189,7 +213,7 @@ def run_leg(args: argparse.Namespace) -> int:
     if args.seed is not None:
         sc = sc.with_changes(seed=args.seed)
     with Bench(sc, channel=args.channel, interface=args.interface, lockstep=False) as bench, \
-            _Stop() as stop:
+            _Stop() as stop, realtime_priority(_SIM_RT_PRIORITY) as rt, gc_frozen():
         clock = MonotonicClock()
         t0 = clock.now()
         n = round((args.duration_s or sc.duration_s) / bench.dt_s)
@@ -200,4 +224,8 @@ def run_leg(args: argparse.Namespace) -> int:
             bench.step()
         print(f"sim leg {sc.name}: {bench.t_s:.3f} s, {bench.frames_received} frames received, "
               f"{bench.frames_sent} sent", file=sys.stderr)
-    return 0
+    return stop.finish("sim leg", f"{bench.t_s:.3f} s of {sc.name}{_rt_note(rt)}")
+
+
+def _rt_note(rt: dict[str, Any]) -> str:
+    return "; SCHED_FIFO" if rt.get("sched_fifo") else "; normal priority (SCHED_FIFO refused)"

@@ -4,8 +4,10 @@ Sub-commands live one per module (each exposes ``register(subparsers)`` which ad
 parser and sets ``func``); other installed packages (the virtual bench) contribute more
 through the ``exo_codmp.cli`` entry-point group, so this package never imports them.
 
-Exit status: 0 success, 1 failure of the run itself, 2 a user mistake (bad file, bad
-argument), printed as one line on stderr without a traceback, 130 interrupted.
+Exit status: one table for every command, :class:`exo_codmp.cli.exit_codes.ExitCode` (0 done,
+1 the command failed, 2 a user mistake printed as one line on stderr without a traceback, 3
+enable failed / nothing answered, 4 a fault latched, 5 a check failed, 130/143 stopped cleanly
+on SIGINT/SIGTERM); README.md and docs/runtime.md show it.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Sequence
 from importlib.metadata import entry_points
 
 from exo_codmp import __version__
+from exo_codmp.cli.exit_codes import ExitCode
 from exo_codmp.errors import ExoCodmpError, InputError
 
 __all__ = ["build_parser", "main"]
@@ -53,24 +56,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help(sys.stderr)
-        return 2
+        return ExitCode.USAGE
     try:
         rc = func(args)
     except InputError as err:
         print(f"exo-codmp: error: {err}", file=sys.stderr)
-        return 2
+        return ExitCode.USAGE
     except ExoCodmpError as err:
         print(f"exo-codmp: {type(err).__name__}: {err}", file=sys.stderr)
-        return 1
+        return ExitCode.FAILURE
     except KeyboardInterrupt:
         print("exo-codmp: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED_SIGINT
     except BrokenPipeError:
         # The reader of stdout went away (``exo-codmp inspect D | head``): not an error of
         # ours. Point stdout at /dev/null so the interpreter's final flush stays quiet.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 1
+        return ExitCode.FAILURE
     return int(rc or 0)
 
 

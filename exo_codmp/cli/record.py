@@ -7,6 +7,11 @@ seconds after the first frame, until the rig has been silent for ``stop_after_si
 until SIGINT/SIGTERM; then appends the trial to ``DATASET`` (created with the config's
 ``[[participants]]`` if it does not exist) and prints what the dataset reader finds in it
 (heel strikes and cycles per participant). A progress line is kept up to date on stderr.
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`): 0 the trial was recorded and the recording
+ended on ``--duration`` or the rig's silence; 3 nothing answered (no frame within
+``--timeout``: nothing written); 130/143 recorded and stopped cleanly on SIGINT/SIGTERM; 2 a bad
+argument, configuration or dataset. The last line names the outcome.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import math
 import sys
 from typing import Any
 
+from exo_codmp.cli.exit_codes import ExitCode, finish, signal_from_reason
 from exo_codmp.errors import InputError
 
 __all__ = ["record_trial", "register", "run"]
@@ -135,9 +141,8 @@ def run(args: argparse.Namespace) -> int:
         progress.done()
         node.close()
     if rec.samples == 0:
-        print(f"exo-codmp record: no frame from the rig ({reason}); nothing written",
-              file=sys.stderr)
-        return 1
+        return finish("record", ExitCode.ENABLE_FAILED,
+                      f"no frame from the rig ({reason}); nothing written", stopped=True)
     cols = rec.columns()
     session = {"stop_reason": reason, "samples": rec.samples, "frames": rec.frames(),
                "frames_lost": rec.lost(), "sample_rate_hz": cfg.sample_rate_hz}
@@ -154,4 +159,7 @@ def run(args: argparse.Namespace) -> int:
               f"{len(proc.cycles.get(role, []))} cycles", file=sys.stderr)
     for w in proc.warnings:
         print(f"  warning: {w}", file=sys.stderr)
-    return 0
+    sig = signal_from_reason(reason)
+    return finish("record", ExitCode.OK if sig is None else sig,
+                  f"pair {args.pair} trial {args.trial} written, {rec.samples} samples; "
+                  f"{reason}", stopped=True)

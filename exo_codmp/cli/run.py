@@ -10,6 +10,12 @@ SIGUSR1 asks for a reset of a latched fault and a new enable (refused while its 
 persists). ``--check`` validates the configuration, loads the model, opens the bus and listens,
 asks the actuator for its state with an "exit motor mode" frame (which never enables it) and
 reports what answered; exit status 0 only if the actuator and every configured sensor did.
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`, the table in docs/runtime.md): 0 the session
+ran to ``--duration`` with no fault latched; 3 enable failed (a device did not answer within
+``enable.timeout_s``; the last line names it); 4 a fault latched during the session (the last
+line names the first ones and when, in s from the start); 5 ``--check`` failed; 130/143 a
+clean stop on SIGINT/SIGTERM with no fault; 2 a bad argument or configuration.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import math
 import sys
 from typing import Any
 
+from exo_codmp.cli.exit_codes import ExitCode, finish, session_exit
 from exo_codmp.errors import InputError
 
 __all__ = ["check", "register", "run"]
@@ -53,6 +60,7 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
     clock = clock or MonotonicClock()
     ctl = ExoController.from_config(cfg, bus=bus, record=False)
     ok = True
+    missing: list[str] = []
     try:
         t0 = clock.now()
         t = t0
@@ -69,12 +77,14 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
         if a is None:
             print(f"actuator {name} (id {ctl.actuator.motor_id}): NO REPLY", file=out)
             ok = False
+            missing.append(f"no reply from actuator {name}")
         else:
             print(f"actuator {name} (id {ctl.actuator.motor_id}): p {math.degrees(a.p_rad):.2f}"
                   f" deg, v {a.v_rad_s:.3f} rad/s, tau {a.tau_nm:.3f} N·m, temperature "
                   f"{a.temperature_c} °C, error {a.error_name or a.error_code}", file=out)
             if a.error_code:
                 ok = False
+                missing.append(f"actuator {name} reports error {a.error_name or a.error_code}")
         for role in ("interaction", "foot", "imu"):
             drv = getattr(ctl, role)
             if drv is None:
@@ -85,6 +95,7 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
             if st is None:
                 print(f"{role} {drv.profile.name}: NO FRAMES", file=out)
                 ok = False
+                missing.append(f"no frames from {role} sensor {drv.profile.name}")
                 continue
             vals = ", ".join(f"{k} {v:.4g}" for k, v in st.values.items())
             flags = ", ".join(sorted(st.flags)) or "none"
@@ -96,7 +107,9 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
     finally:
         ctl.close()
     print("check: OK" if ok else "check: FAILED", file=out)
-    return 0 if ok else 1
+    if ok:
+        return finish("run --check", ExitCode.OK, "every device answered; motor left disabled")
+    return finish("run --check", ExitCode.CHECK_FAILED, "; ".join(missing))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -171,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
         write_session(args.record, ctl.recorder.column_dict(), session=summary,
                       name="exo-codmp run")
         print(f"wrote {args.record}", file=sys.stderr)
-    if ctl.enable_failed is not None:
-        return 1
-    return 0
+    code, detail = session_exit(
+        stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
+        faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
+    return finish("run", code, detail, stopped=True)
