@@ -185,7 +185,8 @@ class Bench:
                                      f"{', '.join(emu.signal_names)})",
                                      source=self.scenario.source, key=f"{key}.signal")
             target = f.params.get("target")
-            if f.kind == "wrong_dlc" and target != "actuator" and target not in roles:
+            if (f.kind in ("wrong_dlc", "device_silent") and target != "actuator"
+                    and target not in roles):
                 raise InputError(f"unknown target {target!r}",
                                  source=self.scenario.source, key=f"{key}.target")
 

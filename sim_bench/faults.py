@@ -23,6 +23,9 @@ BUS (to the controller and to any other bus opened on the same channel):
 ``sensor_spike``    sensor ``sensor`` adds ``magnitude`` (SI units of the signal) to ``signal``
 ``wrong_dlc``       frames of ``target`` (``actuator`` or a sensor name) are cut/padded to ``dlc``
 ``unknown_id``      frames with ``arbitration_id`` (DLC ``dlc``) injected at ``rate_hz``
+``device_silent``   nothing from ``target`` (``actuator`` or a sensor name) reaches the bus: a
+                    device still booting or unplugged (``start_s = 0``: its first frame delayed
+                    to ``end_s``); frames to it still arrive
 
 Randomness: each fault has its own generator ``numpy.random.default_rng([seed, index])``, so a
 run is byte-identical for a seed, and adding a fault does not change another fault's draws.
@@ -79,6 +82,7 @@ FAULT_KINDS: dict[str, dict[str, tuple[type | tuple[type, ...], Any]]] = {
     "wrong_dlc": {"target": (str, "actuator"), "dlc": (int, _REQUIRED)},
     "unknown_id": {"arbitration_id": (int, 0x7AB), "rate_hz": ((int, float), 50.0),
                    "dlc": (int, 8)},
+    "device_silent": {"target": (str, "actuator")},
 }
 
 
@@ -193,7 +197,8 @@ class FaultLink:
                          if f.kind in ("frame_loss", "latency", "wrong_dlc")]
         # the faults that act on frames in the link (everything else acts on the devices)
         self._in_the_way = [f for f in self.faults if f.kind in (
-            "frame_loss", "latency", "wrong_dlc", "bus_silence", "bus_off")]
+            "frame_loss", "latency", "wrong_dlc", "bus_silence", "bus_off", "device_silent")]
+        self._mute = self._by_kind["device_silent"]
 
     # -- queries ------------------------------------------------------------------------------
     def active(self, kind: str, t_s: float) -> list[FaultSpec]:
@@ -261,6 +266,11 @@ class FaultLink:
         if self.silent(t_s):
             self.counters.dropped_silence += 1
             return
+        if direction == "to_host":
+            for f in self._mute:
+                if f.params["target"] == target and f.start_s <= t_s < f.end_s:
+                    self.counters.dropped_silence += 1
+                    return
         due = t_s
         for i, f in self._traffic:
             if not f.start_s <= t_s < f.end_s:

@@ -31,8 +31,9 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
     [reference.options]            # extra keyword options for the generator
 
     [enable]
-    reply_timeout_s = 0.2          # wait this long for the motor-mode reply
-    attempts = 3
+    reply_timeout_s = 0.2          # re-send "enter motor mode" after this long without a reply
+    attempts = 3                   # ... at most this many times
+    timeout_s = 0.5                # every device must be ready (answered, fresh) by then
 
     [model]       # exo_codmp.config.LegModelConfig
     [controller]  # exo_codmp.config.ControllerConfig
@@ -169,13 +170,16 @@ class ReferenceConfig:
 
 @dataclass(frozen=True)
 class EnableConfig:
-    """The enable sequence: motor mode, wait for the reply, then the safety soft start."""
+    """The enable sequence: motor mode, wait until every device is ready, then the safety soft
+    start; ``timeout_s``: enable failed if not every device is ready by then (s)."""
 
     reply_timeout_s: float = 0.2
     attempts: int = 3
+    timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
         _num("reply_timeout_s", self.reply_timeout_s, lo=0.001, hi=10.0)
+        _num("timeout_s", self.timeout_s, lo=0.01, hi=60.0)
         if isinstance(self.attempts, bool) or not 1 <= self.attempts <= 20:
             raise InputError(f"must be an integer in [1, 20], got {self.attempts!r}",
                              key="attempts")

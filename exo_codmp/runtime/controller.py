@@ -25,12 +25,22 @@ at 1 kHz):
 6. one recorder row.
 
 The enable sequence runs in the same tick function (so it works identically in lockstep and
-in real time): "enter motor mode" is sent, the tick waits for the actuator's reply (up to
-``enable.reply_timeout_s``, ``enable.attempts`` times), resets the reference generator on the
-measured knee, and asks the safety monitor to enable (its soft start ramps the torque limit
-over ``safety.enable_ramp_s``). The stop sequence (:meth:`ExoController.stop_sequence`, the
-loop's ``on_stop``, so it also runs on SIGINT/SIGTERM and after an exception): the safety
-monitor fades the torque limit to zero over ``safety.fade_out_s`` while ticking on, then
+in real time): "enter motor mode" is sent (re-sent every ``enable.reply_timeout_s``, at most
+``enable.attempts`` times, while the actuator has not replied), and the tick waits until every
+configured device is READY: the actuator has replied since the first "enter motor mode" and
+its last reply is within ``safety.actuator_timeout_s``, and each configured sensor has sent a
+first frame and (when it has a safety timeout) its last frame is within it. A device not ready
+yet gets no torque and latches no fault: the safety monitor stays DISABLED, which never
+latches. Once all are ready the reference generator is reset on the measured knee and the
+safety monitor asked to enable (refused while any condition holds: retried next tick; its soft
+start ramps the torque limit over ``safety.enable_ramp_s``). If that has not happened within
+``enable.timeout_s`` of the first enable tick, the sequence fails (:attr:`enable_failed`
+names every device that never answered, or the safety's reasons). Only data that was fresh
+once (every device was ready at the enable) can latch a ``STALE_*`` fault.
+
+The stop sequence (:meth:`ExoController.stop_sequence`, the loop's ``on_stop``, so it also
+runs on SIGINT/SIGTERM and after an exception): the safety monitor fades the torque limit to
+zero over ``safety.fade_out_s`` while ticking on, then
 "exit motor mode" is sent (the motor goes limp), repeated until the reply comes or
 ``enable.reply_timeout_s`` passes. A second signal during the fade skips it: zero torque and
 exit at once.
@@ -57,7 +67,7 @@ from exo_codmp.runtime.recorder import SessionRecorder
 from exo_codmp.runtime.reference import Measurements, Reference, ReferenceGenerator
 from exo_codmp.safety import FaultReason
 
-__all__ = ["SESSION_COLUMNS", "ExoController", "FaultRecord", "RecoveryConfig"]
+__all__ = ["SESSION_COLUMNS", "ExoController", "FaultRecord", "RecoveryConfig", "StartupReport"]
 
 _DEG = 180.0 / math.pi
 
@@ -100,10 +110,28 @@ class FaultRecord:
 
 @dataclass
 class _Phase:
-    name: str = "off"  # off -> entering -> running -> stopping -> exiting -> done
+    name: str = "off"  # off -> entering -> running -> stopping -> exiting -> done (or failed)
     t_sent: float = -math.inf
+    t_first_sent: float = math.inf
+    t_begin: float = math.nan  # the first tick of this enable sequence
     attempts: int = 0
     detail: str = ""
+    waiting: tuple[str, ...] = ()  # devices not ready at the last enable tick
+
+
+@dataclass
+class StartupReport:
+    """What the last enable sequence saw (times on the loop's clock, s)."""
+
+    begin_t_s: float | None = None
+    ready_t_s: float | None = None
+    not_ready: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        after = (self.ready_t_s - self.begin_t_s if self.ready_t_s is not None
+                 and self.begin_t_s is not None else None)
+        return {"begin_t_s": self.begin_t_s, "ready_t_s": self.ready_t_s,
+                "ready_after_s": after, "not_ready": list(self.not_ready)}
 
 
 @dataclass
@@ -137,6 +165,8 @@ class ExoController:
         The reference generator.
     reply_timeout_s, attempts:
         Enable/exit sequence: wait per attempt, number of attempts.
+    enable_timeout_s:
+        Every configured device must be ready within this long of the first enable tick.
     recovery:
         :class:`RecoveryConfig`.
     recorder:
@@ -157,6 +187,7 @@ class ExoController:
         imu: Any = None,
         reply_timeout_s: float = 0.2,
         attempts: int = 3,
+        enable_timeout_s: float = 0.5,
         recovery: RecoveryConfig | None = None,
         recorder: SessionRecorder | None = None,
         lever_arm_m: float = 0.15,
@@ -173,6 +204,9 @@ class ExoController:
         self.generator = generator
         self.reply_timeout_s = float(reply_timeout_s)
         self.attempts = int(attempts)
+        self.enable_timeout_s = float(enable_timeout_s)
+        if not (math.isfinite(self.enable_timeout_s) and self.enable_timeout_s > 0.0):
+            raise InputError(f"must be > 0, got {enable_timeout_s!r}", key="enable_timeout_s")
         self.recovery = recovery or RecoveryConfig()
         self.recorder = recorder
         self.lever_arm_m = float(lever_arm_m)
@@ -191,6 +225,7 @@ class ExoController:
         self.inputs = safe.inputs()
         self.m = Measurements()
         self.phase = _Phase()
+        self.startup = StartupReport()
         self.counters = ControllerCounters()
         self.faults: list[FaultRecord] = []
         self._latched: set[str] = set()
@@ -285,7 +320,8 @@ class ExoController:
         return cls(node=node, actuator=actuator, interaction=drivers["interaction"],
                    foot=drivers["foot"], imu=drivers["imu"], safe=safe, generator=generator,
                    reply_timeout_s=config.enable.reply_timeout_s,
-                   attempts=config.enable.attempts, recovery=recovery, recorder=rec,
+                   attempts=config.enable.attempts,
+                   enable_timeout_s=config.enable.timeout_s, recovery=recovery, recorder=rec,
                    lever_arm_m=config.reference.lever_arm_m,
                    interaction_sign=config.reference.interaction_sign)
 
@@ -537,38 +573,74 @@ class ExoController:
         ph.name = "entering"
         ph.attempts = 0
         ph.t_sent = -math.inf
+        ph.t_first_sent = math.inf
+        ph.t_begin = math.nan  # set by the first enable tick (the loop's set-up may take ms)
+        ph.waiting = ()
+        ph.detail = ""
         self._bus_error = False
         self._tx_fail_streak = 0
 
+    def _not_ready(self, t_s: float) -> tuple[str, ...]:
+        """The configured devices that are not ready at ``t_s`` (module docstring)."""
+        cfg = self.monitor.config
+        out: list[str] = []
+        act = self.actuator
+        a = act.latest
+        if (a is None or not a[8] > self.phase.t_first_sent
+                or not abs(t_s - a[8]) <= cfg.actuator_timeout_s):
+            out.append(f"actuator {act.profile.name} (id {act.motor_id})")
+        for role, timeout in (("interaction", cfg.interaction_timeout_s),
+                              ("imu", cfg.imu_timeout_s), ("foot", cfg.foot_timeout_s)):
+            drv = getattr(self, role)
+            if drv is None:
+                continue
+            st = drv.latest  # (values, flags, counter, rx_time_s)
+            if st is None or (timeout is not None and not abs(t_s - st[3]) <= timeout):
+                out.append(f"{role} sensor {drv.profile.name}")
+        return tuple(out)
+
     def _enter_step(self, t_s: float) -> None:
         ph = self.phase
-        a = self.actuator.state
-        if a is not None and a.rx_time_s > ph.t_sent and ph.attempts > 0:
-            # the actuator answered: start the reference on the measured knee, then enable
-            self.generator.reset(t_s, self.m)
-            if self.monitor.enable(t_s):
-                self.safe.controller.reset()
-                ph.name = "running"
-                return
-            if t_s - ph.t_sent <= self.reply_timeout_s:
-                return  # e.g. a sensor not fresh yet: try again next tick
-        if ph.attempts == 0 or t_s - ph.t_sent > self.reply_timeout_s:
-            if ph.attempts >= self.attempts:
-                ph.name = "failed"
-                reasons = ", ".join(sorted(r.value for r in self.monitor.refused_reasons))
-                ph.detail = (f"no reply to enter-motor-mode after {self.attempts} attempts"
-                             if a is None or a.rx_time_s < ph.t_sent
-                             else f"safety refused to enable: {reasons or 'unknown'}")
-                return
+        if math.isnan(ph.t_begin):
+            ph.t_begin = t_s
+            self.startup = StartupReport(begin_t_s=t_s)
+        a = self.actuator.latest
+        answered = a is not None and a[8] > ph.t_first_sent
+        if not answered and ph.attempts < self.attempts and (
+                ph.attempts == 0 or t_s - ph.t_sent > self.reply_timeout_s):
             ph.attempts += 1
             self.counters.enable_attempts += 1
             if self.actuator.enter_motor_mode(t_s):
                 ph.t_sent = t_s
+                if ph.t_first_sent == math.inf:
+                    ph.t_first_sent = t_s
+        waiting = ph.waiting = self._not_ready(t_s)
+        if not waiting:
+            # every device answered and is fresh: start the reference on the measured knee,
+            # then enable (refused while a condition of the last step holds: next tick)
+            self.generator.reset(t_s, self.m)
+            if self.monitor.enable(t_s):
+                self.safe.controller.reset()
+                ph.name = "running"
+                self.startup.ready_t_s = t_s
+                return
+        if t_s - ph.t_begin > self.enable_timeout_s:
+            ph.name = "failed"
+            self.startup.not_ready = waiting
+            if waiting:
+                ph.detail = (f"not ready within enable.timeout_s = {self.enable_timeout_s:g} s"
+                             f" (enter motor mode sent {ph.attempts}x): no answer from "
+                             + ", ".join(waiting))
+            else:
+                reasons = ", ".join(sorted(r.value for r in self.monitor.refused_reasons))
+                ph.detail = (f"safety refused to enable within enable.timeout_s = "
+                             f"{self.enable_timeout_s:g} s: {reasons or 'unknown'}")
 
     @property
     def enable_failed(self) -> str | None:
-        """Why the enable sequence gave up (None while it has not)."""
-        return self.phase.detail if self.phase.name == "failed" else None
+        """Why the last enable sequence gave up (None while it has not; kept through the stop
+        sequence, cleared by a new enable sequence)."""
+        return self.phase.detail or None
 
     def stop_sequence(self, clock: Any, period_s: float, *, abort: Any = None) -> dict[str, Any]:
         """Fade out, then exit motor mode (waiting for the reply). Runs ticks on ``clock``.
@@ -665,6 +737,7 @@ class ExoController:
                 "fallbacks": self.safe.controller.stats.fallbacks,
             },
             "reference": self.generator.summary(),
+            "startup": self.startup.to_dict(),
         }
 
     def use_reader_thread(self, clock: Any) -> None:

@@ -1,0 +1,187 @@
+"""Start-up on a loaded machine: N real starts of ``exo-codmp run`` against ``exo-codmp sim leg``.
+
+    python3 benchmarks/startup.py [--starts 50] [--duration 1.0] [--load-procs 2] [--no-load]
+
+Re-executes itself inside a private network namespace (``unshare -n``, ``lo`` up, multicast
+routed to ``lo``: nothing leaves the machine; sim_bench/netns.py). There it starts a load
+process that spins every core (``--load-procs`` busy workers, default: one per CPU), and for
+each start: a fresh ``exo-codmp sim leg nominal`` on udp_multicast, waits for its first frame
+on the bus, then one ``exo-codmp run --config CFG --duration S --record DIR`` (real time, the
+documented deployment entry point), and reads its exit status, its last line and its
+``session.json``. The nominal scenario injects no fault, so any latched fault is spurious;
+one latched before the controller reached ``active`` (or within 0.1 s of its enable) is a
+start-up latch. Prints one line per start, then one JSON line: ``starts``, ``exit_codes``
+(status -> count), ``latched`` (starts with any fault), ``startup_latches``, ``enable_failed``,
+the time from start to torque (median, max) and the first faults seen.
+
+Skips (exit 0, a note) where private network namespaces are unavailable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+GROUP = "239.74.163.9"
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _spin() -> None:  # pragma: no cover - a load worker
+    x = 0
+    while True:
+        x += 1
+
+
+def _config(tmp: Path) -> Path:
+    from sim_bench.cli_bench import default_model_path
+
+    p = tmp / "exo.toml"
+    p.write_text(f"""
+rate_hz = 1000.0
+realtime = true
+[bus]
+interface = "udp_multicast"
+channel = "{GROUP}"
+[reference]
+generator = "codmp"
+model = "{default_model_path()}"
+[reference.options]
+ilc_L = 0.5
+[controller]
+solver = "closed_form"
+[safety]
+interaction_max_nm = 60.0
+""")
+    return p
+
+
+def _wait_first_frame(timeout_s: float) -> bool:
+    import can
+
+    bus = can.Bus(interface="udp_multicast", channel=GROUP)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if bus.recv(timeout=0.05) is not None:
+                return True
+        return False
+    finally:
+        bus.shutdown()
+
+
+def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
+    env = dict(os.environ)
+    leg = subprocess.Popen([sys.executable, "-m", "exo_codmp", "sim", "leg", "nominal",
+                            "--interface", "udp_multicast", "--channel", GROUP,
+                            "--duration", str(duration + 30.0)],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                           env=env)
+    out: dict[str, Any] = {"start": k}
+    try:
+        if not _wait_first_frame(60.0):
+            out["error"] = "sim leg sent nothing"
+            return out
+        rec = tmp / f"session{k}"
+        proc = subprocess.run([sys.executable, "-m", "exo_codmp", "run", "--config", str(cfg),
+                               "--duration", str(duration), "--record", str(rec)],
+                              capture_output=True, text=True, env=env, timeout=120,
+                              check=False)
+        out["rc"] = proc.returncode
+        lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
+        out["last_line"] = lines[-1] if lines else ""
+        meta_p = rec / "session.json"
+        if meta_p.is_file():
+            meta = json.loads(meta_p.read_text())
+            out["faults"] = meta.get("faults_detected", [])
+            out["startup"] = meta.get("startup", {})
+    finally:
+        leg.send_signal(signal.SIGTERM)
+        try:
+            leg.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            leg.kill()
+            leg.wait()
+    return out
+
+
+def inside(args: argparse.Namespace) -> int:
+    workers: list[multiprocessing.Process] = []
+    if not args.no_load:
+        n = args.load_procs or os.cpu_count() or 2
+        for _ in range(n):
+            w = multiprocessing.Process(target=_spin, daemon=True)
+            w.start()
+            workers.append(w)
+    results = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="exo_codmp_startup_") as td:
+            tmp = Path(args.keep) if args.keep else Path(td)
+            tmp.mkdir(parents=True, exist_ok=True)
+            cfg = _config(tmp)
+            for k in range(args.starts):
+                r = one_start(cfg, tmp, k, args.duration)
+                results.append(r)
+                print(json.dumps(r), file=sys.stderr, flush=True)
+    finally:
+        for w in workers:
+            w.terminate()
+            w.join()
+    codes: dict[str, int] = {}
+    for r in results:
+        codes[str(r.get("rc"))] = codes.get(str(r.get("rc")), 0) + 1
+    latched = [r for r in results if r.get("faults")]
+    startup = [r for r in latched if r.get("startup", {}).get("startup_latch")]
+    to_torque = [r["startup"]["ready_after_s"] for r in results
+                 if r.get("startup", {}).get("ready_after_s") is not None]
+    summary = {
+        "name": "startup", "starts": len(results), "load_procs": 0 if args.no_load else (
+            args.load_procs or os.cpu_count()), "duration_s": args.duration,
+        "exit_codes": codes, "latched": len(latched), "startup_latches": len(startup),
+        "enable_failed": sum(1 for r in results if r.get("rc") == 3),
+        "ready_after_s": {"median": statistics.median(to_torque) if to_torque else None,
+                          "max": max(to_torque) if to_torque else None},
+        "first_faults": [r["faults"][:2] for r in latched][:10],
+    }
+    print(json.dumps(summary))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    p.add_argument("--starts", type=int, default=50)
+    p.add_argument("--duration", type=float, default=1.0)
+    p.add_argument("--load-procs", type=int, default=0)
+    p.add_argument("--no-load", action="store_true")
+    p.add_argument("--keep", default=None, metavar="DIR",
+                   help="write the session recordings under DIR (default: a temporary folder)")
+    p.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.inside:
+        return inside(args)
+    sys.path.insert(0, str(ROOT))
+    from sim_bench.netns import NETNS_ENV_FLAG, netns_available, netns_command
+
+    ok, why = netns_available()
+    if not ok:
+        print(f"skipped: no private network namespace ({why})")
+        return 0
+    argv2 = [sys.executable, str(Path(__file__).resolve()), "--inside",
+             "--starts", str(args.starts), "--duration", str(args.duration),
+             "--load-procs", str(args.load_procs)] + (["--no-load"] if args.no_load else []) + (
+                 ["--keep", str(Path(args.keep).resolve())] if args.keep else [])
+    env = dict(os.environ, **{NETNS_ENV_FLAG: "1"})
+    return subprocess.run(netns_command(argv2), env=env, check=False).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())
