@@ -175,7 +175,7 @@ def udp_run(duration_s: float) -> dict[str, Any] | None:
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=duration_s * 4 + 60,
                           check=False)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
-    if proc.returncode not in (0, 1) or not lines:
+    if proc.returncode not in (0, 4, 5) or not lines:  # ok, fault latched, check failed
         print(f"udp run failed: {proc.stderr[-2000:]}", file=sys.stderr)
         return None
     return dict(json.loads(lines[-1]))

@@ -4,15 +4,16 @@
 
 Re-executes itself inside a private network namespace (``unshare -n``, ``lo`` up, multicast
 routed to ``lo``: nothing leaves the machine; sim_bench/netns.py). There it starts a load
-process that spins every core (``--load-procs`` busy workers, default: one per CPU), and for
-each start: a fresh ``exo-codmp sim leg nominal`` on udp_multicast, waits for its first frame
-on the bus, then one ``exo-codmp run --config CFG --duration S --record DIR`` (real time, the
-documented deployment entry point), and reads its exit status, its last line and its
-``session.json``. The nominal scenario injects no fault, so any latched fault is spurious;
-one latched before the controller reached ``active`` (or within 0.1 s of its enable) is a
-start-up latch. Prints one line per start, then one JSON line: ``starts``, ``exit_codes``
-(status -> count), ``latched`` (starts with any fault), ``startup_latches``, ``enable_failed``,
-the time from start to torque (median, max) and the first faults seen.
+process per core spinning (``--load-procs``, default one per CPU) and, for each start: a fresh
+``exo-codmp sim leg nominal`` on udp_multicast (stopped with SIGTERM after the run), waits for
+its first frame on the bus, then one ``exo-codmp run --config CFG --duration S --record DIR``
+(real time, the deployment entry point: SCHED_FIFO when permitted), and reads its exit status,
+its last line and its ``session.json``. The nominal scenario injects no fault, so any latched
+fault is spurious; one latched before the enable or within 0.1 s after it is a start-up
+latch. Prints one JSON line per start (stderr), then one JSON line: ``starts``,
+``exit_codes`` (status -> count), ``latched`` (starts with any fault), ``startup_latches``,
+``enable_failed``, ``ready_after_s`` (first enable tick to every device ready: median, max)
+and the first faults seen.
 
 Skips (exit 0, a note) where private network namespaces are unavailable.
 """
@@ -81,9 +82,10 @@ def _wait_first_frame(timeout_s: float) -> bool:
 
 def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
     env = dict(os.environ)
+    stalls_p = tmp / f"stalls{k}.json"
     leg = subprocess.Popen([sys.executable, "-m", "exo_codmp", "sim", "leg", "nominal",
                             "--interface", "udp_multicast", "--channel", GROUP,
-                            "--duration", str(duration + 30.0)],
+                            "--duration", "3600", "--stalls-out", str(stalls_p)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                            env=env)
     out: dict[str, Any] = {"start": k}
@@ -107,11 +109,40 @@ def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
     finally:
         leg.send_signal(signal.SIGTERM)
         try:
-            leg.wait(timeout=20)
+            leg.wait(timeout=60)
         except subprocess.TimeoutExpired:
             leg.kill()
             leg.wait()
+    if stalls_p.is_file():
+        out["emulator_stalls"] = json.loads(stalls_p.read_text())["stalls"]
+    out["unexplained"] = [f for f in out.get("faults", [])
+                          if not _explained(f, out.get("emulator_stalls", []))]
     return out
+
+
+#: the safety timeouts of the config below (s): a stale_* fault at t needs a silence of the
+#: device from about t - timeout to t
+_TIMEOUTS = {"stale_actuator": 0.01, "stale_interaction_sensor": 0.01, "stale_imu": 0.02}
+_SLACK_S = 2e-3
+
+
+def _explained(fault: dict[str, Any], stalls: list[dict[str, float]]) -> bool:
+    """True if the emulator itself stalled over the silence this fault needs (an independent
+    record: ``sim leg --stalls-out``, the same CLOCK_MONOTONIC as the controller's times)."""
+    timeout = _TIMEOUTS.get(fault["reason"])
+    if timeout is None:
+        return False
+    tf = fault["t_s"]
+    return any(st["t_s"] <= tf - timeout + _SLACK_S and st["t_s"] + st["gap_s"] >= tf - _SLACK_S
+               for st in stalls)
+
+
+def _startup_latch(r: dict[str, Any]) -> bool:
+    """A fault latched before the enable or within 0.1 s after it."""
+    ready = r.get("startup", {}).get("ready_t_s")
+    if ready is None:
+        return bool(r.get("faults"))
+    return any(f["t_s"] - ready < 0.1 for f in r.get("faults", []))
 
 
 def inside(args: argparse.Namespace) -> int:
@@ -140,7 +171,7 @@ def inside(args: argparse.Namespace) -> int:
     for r in results:
         codes[str(r.get("rc"))] = codes.get(str(r.get("rc")), 0) + 1
     latched = [r for r in results if r.get("faults")]
-    startup = [r for r in latched if r.get("startup", {}).get("startup_latch")]
+    startup = [r for r in latched if _startup_latch(r)]
     to_torque = [r["startup"]["ready_after_s"] for r in results
                  if r.get("startup", {}).get("ready_after_s") is not None]
     summary = {
@@ -148,6 +179,11 @@ def inside(args: argparse.Namespace) -> int:
             args.load_procs or os.cpu_count()), "duration_s": args.duration,
         "exit_codes": codes, "latched": len(latched), "startup_latches": len(startup),
         "enable_failed": sum(1 for r in results if r.get("rc") == 3),
+        "latched_explained_by_emulator_stall": sum(
+            1 for r in latched if not r.get("unexplained")),
+        "spurious": sum(1 for r in latched if r.get("unexplained")),
+        "starts_with_emulator_stalls_over_10ms": sum(
+            1 for r in results if any(st["gap_s"] > 0.01 for st in r.get("emulator_stalls", []))),
         "ready_after_s": {"median": statistics.median(to_torque) if to_torque else None,
                           "max": max(to_torque) if to_torque else None},
         "first_faults": [r["faults"][:2] for r in latched][:10],

@@ -21,9 +21,13 @@ stale devices (measured: ``benchmarks/startup.py``). Tried, never required.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
 import signal
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
 from exo_codmp.cli.exit_codes import ExitCode, finish, signal_exit_code
@@ -35,6 +39,8 @@ __all__ = ["register", "run_actuator", "run_leg", "run_rig"]
 #: default 50, above every normal process, so a loaded machine does not starve the emulated
 #: devices (real ones have their own processors)
 _SIM_RT_PRIORITY = 40
+#: A gap between two emulator steps longer than this is reported as a stall (s).
+STALL_S = 5e-3
 _PENDULUM_MASS_KG = 2.0
 _PENDULUM_LENGTH_M = 0.3
 
@@ -81,6 +87,9 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     _bus_args(g)
     g.add_argument("--duration", type=float, default=None, dest="duration_s")
     g.add_argument("--seed", type=int, default=None)
+    g.add_argument("--stalls-out", default=None, metavar="FILE",
+                   help="write the emulator's own stalls (gaps > 5 ms between steps, with "
+                   "their monotonic times) to FILE as JSON")
     g.set_defaults(func=run_leg)
 
 
@@ -93,6 +102,21 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
 def _check_duration(value: float | None) -> None:
     if value is not None and not (math.isfinite(value) and value > 0):
         raise InputError(f"must be > 0, got {value!r}", key="--duration")
+
+
+@contextlib.contextmanager
+def _device_priority() -> Iterator[dict[str, Any]]:
+    """SCHED_FIFO at :data:`_SIM_RT_PRIORITY` and a frozen garbage collector for an emulator
+    run as a command (the main thread); yields the real-time report. In another thread (a
+    test serving from a thread) nothing is changed: both are process-wide or thread-local
+    settings a thread should not take over."""
+    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
+
+    if threading.current_thread() is not threading.main_thread():
+        yield {"sched_fifo": False, "notes": ["not the main thread: priority unchanged"]}
+        return
+    with realtime_priority(_SIM_RT_PRIORITY, lock_memory=False) as rt, gc_frozen():
+        yield rt
 
 
 class _Stop:
@@ -130,7 +154,6 @@ class _Stop:
 def run_actuator(args: argparse.Namespace) -> int:
     from exo_codmp.hw.profiles import load_actuator_profile
     from exo_codmp.runtime.clock import MonotonicClock
-    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
     from sim_bench.firmware import ActuatorEmulator, FirmwareParams
     from sim_bench.transports import open_bench_bus
 
@@ -148,7 +171,7 @@ def run_actuator(args: argparse.Namespace) -> int:
     tick, sub = 1e-3, 10
     own: dict[tuple[int, bytes], int] = {}
     try:
-        with _Stop() as stop, realtime_priority(_SIM_RT_PRIORITY) as rt, gc_frozen():
+        with _Stop() as stop, _device_priority() as rt:
             t0 = clock.now()
             next_tick = t0 + tick
             while not stop.stop:
@@ -204,7 +227,6 @@ def run_rig(args: argparse.Namespace) -> int:
 
 def run_leg(args: argparse.Namespace) -> int:
     from exo_codmp.runtime.clock import MonotonicClock
-    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
     from sim_bench.bench import Bench
     from sim_bench.scenario import load_scenario
 
@@ -213,19 +235,36 @@ def run_leg(args: argparse.Namespace) -> int:
     if args.seed is not None:
         sc = sc.with_changes(seed=args.seed)
     with Bench(sc, channel=args.channel, interface=args.interface, lockstep=False) as bench, \
-            _Stop() as stop, realtime_priority(_SIM_RT_PRIORITY) as rt, gc_frozen():
+            _Stop() as stop, _device_priority() as rt:
         clock = MonotonicClock()
         t0 = clock.now()
         n = round((args.duration_s or sc.duration_s) / bench.dt_s)
+        # the emulator's own stalls: a gap between two steps longer than STALL_S is a time
+        # its devices sent nothing (what a controller must see as stale)
+        stalls: list[tuple[float, float]] = []
+        prev = t0
         for k in range(n):
             if stop.stop:
                 break
             clock.sleep_until(t0 + k * bench.dt_s)
+            now = clock.now()
+            if now - prev > STALL_S:
+                stalls.append((prev, now - prev))
+            prev = now
             bench.step()
         print(f"sim leg {sc.name}: {bench.t_s:.3f} s, {bench.frames_received} frames received, "
-              f"{bench.frames_sent} sent", file=sys.stderr)
-    return stop.finish("sim leg", f"{bench.t_s:.3f} s of {sc.name}{_rt_note(rt)}")
+              f"{bench.frames_sent} sent; {len(stalls)} stalls > {STALL_S * 1e3:g} ms"
+              + (f" (longest {max(g for _, g in stalls) * 1e3:.1f} ms)" if stalls else ""),
+              file=sys.stderr)
+    if args.stalls_out:
+        from pathlib import Path
+
+        Path(args.stalls_out).write_text(json.dumps(
+            {"clock": "time.perf_counter (CLOCK_MONOTONIC)", "stall_s": STALL_S,
+             "stalls": [{"t_s": t, "gap_s": g} for t, g in stalls]}) + "\n")
+    return stop.finish("sim leg", f"{bench.t_s:.3f} s of {sc.name}; {len(stalls)} stalls"
+                       f"{_rt_note(rt)}")
 
 
 def _rt_note(rt: dict[str, Any]) -> str:
-    return "; SCHED_FIFO" if rt.get("sched_fifo") else "; normal priority (SCHED_FIFO refused)"
+    return "; SCHED_FIFO" if rt.get("sched_fifo") else "; normal priority"

@@ -50,7 +50,9 @@ def test_emulated_actuator_across_processes() -> None:
     assert out["answered"], out
     assert out["replies"] >= 270, out  # a few may be late on a loaded machine
     assert out["last_torque_nm"] == pytest.approx(2.0, abs=0.05)
-    assert out["peer_rc"] == 0, out
+    # the peer is stopped with SIGTERM (terminate()): a clean stop on SIGTERM is 143
+    # (docs/runtime.md, "Exit status"); 0 if it reached its --duration first
+    assert out["peer_rc"] in (0, 143), out
 
 
 @pytest.mark.netns

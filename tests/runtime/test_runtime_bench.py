@@ -49,8 +49,9 @@ def test_bench_json_has_the_issue_keys_and_tracks(capsys: pytest.CaptureFixture[
     assert out["faults_detected"] == [] and out["safe_stop_latency_ms"] is None
     assert out["frames_received"] > 2 * out["ticks"]  # reply + interaction + foot/imu
     assert len(out["interaction_torque_rms_per_cycle_nm"]) >= 2
-    # only the expectations a 3 s run can meet are not failed (the 60 s ones are n/a)
-    assert rc in (0, 1)
+    # only the expectations a 3 s run can meet are judged (the 60 s ones are n/a); the
+    # lockstep realtime-factor target may fail on a loaded machine: check failed, 5
+    assert rc in (0, 5)
 
 
 def test_the_realtime_factor_is_judged_on_lockstep_only() -> None:

@@ -104,7 +104,7 @@ def test_check_reports_every_device_without_enabling(tmp_path: Path,
 @pytest.mark.slow
 def test_check_fails_without_a_device(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "--config", str(_config(tmp_path, "run_check_empty")), "--check",
-                 "--listen", "0.1"]) == 1
+                 "--listen", "0.1"]) == 5
     assert "NO REPLY" in capsys.readouterr().out
 
 
