@@ -94,10 +94,14 @@ def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
             out["error"] = "sim leg sent nothing"
             return out
         rec = tmp / f"session{k}"
-        proc = subprocess.run([sys.executable, "-m", "exo_codmp", "run", "--config", str(cfg),
-                               "--duration", str(duration), "--record", str(rec)],
-                              capture_output=True, text=True, env=env, timeout=120,
-                              check=False)
+        try:
+            proc = subprocess.run([sys.executable, "-m", "exo_codmp", "run", "--config",
+                                   str(cfg), "--duration", str(duration), "--record", str(rec)],
+                                  capture_output=True, text=True, env=env, timeout=600,
+                                  check=False)
+        except subprocess.TimeoutExpired:
+            out["error"] = "run did not finish within 600 s"
+            return out
         out["rc"] = proc.returncode
         lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
         out["last_line"] = lines[-1] if lines else ""

@@ -24,6 +24,7 @@ def test_the_documented_config_loads(repo_root: Path) -> None:
                                 "bitrate": 1000000}
     assert Path(cfg.reference.model or "").is_file()  # resolved against the file's folder
     assert cfg.reference.generator_options()["ilc_L"] == 0.5
+    assert cfg.enable.timeout_s == 0.5
 
 
 @pytest.mark.parametrize(
@@ -31,6 +32,8 @@ def test_the_documented_config_loads(repo_root: Path) -> None:
     [
         ("rate_hz = 1000.0\nbogus = 1\n", "bogus"),
         ("[bus]\nbitrate = 5\n", "bus.bitrate"),
+        ("[enable]\ntimeout_s = 0.0\n", "enable.timeout_s"),
+        ("[enable]\ntimeout_s = 'long'\n", "enable.timeout_s"),
         ("[reference]\ngenerator = 'codmp'\n", "reference.model"),
         ("[reference]\ngenerator = 'fourier'\nlever_arm_m = 3.0\n", "reference.lever_arm_m"),
         ("[reference]\ngenerator = 'fourier'\n[controller]\ntau_max_nm = 30.0\n",
