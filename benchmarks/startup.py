@@ -8,12 +8,16 @@ process per core spinning (``--load-procs``, default one per CPU) and, for each 
 ``exo-codmp sim leg nominal`` on udp_multicast (stopped with SIGTERM after the run), waits for
 its first frame on the bus, then one ``exo-codmp run --config CFG --duration S --record DIR``
 (real time, the deployment entry point: SCHED_FIFO when permitted), and reads its exit status,
-its last line and its ``session.json``. The nominal scenario injects no fault, so any latched
-fault is spurious; one latched before the enable or within 0.1 s after it is a start-up
-latch. Prints one JSON line per start (stderr), then one JSON line: ``starts``,
-``exit_codes`` (status -> count), ``latched`` (starts with any fault), ``startup_latches``,
-``enable_failed``, ``ready_after_s`` (first enable tick to every device ready: median, max)
-and the first faults seen.
+its last line and its ``session.json``; ``sim leg --stalls-out`` records the emulator's own
+stalls. The nominal scenario injects no fault, so a latched fault is either the emulator
+really going silent (it reports being starved at that moment: :func:`_explained`) or
+spurious; one latched before the enable or within 0.1 s after it is a start-up latch.
+Prints one JSON line per start (stderr), then one JSON line: ``starts``, ``exit_codes``
+(status -> count), ``latched`` (starts with any fault), ``startup_latches``,
+``latched_explained_by_emulator_stall``, ``spurious``, ``enable_failed``, ``ready_after_s``
+(first enable tick to every device ready: median, max), the starts in which the emulator
+stalled > 10 ms, and the first faults seen. ``--from-log FILE`` recomputes that line from
+the per-start lines of an earlier run.
 
 Skips (exit 0, a note) where private network namespaces are unavailable.
 """
@@ -119,25 +123,26 @@ def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
             leg.wait()
     if stalls_p.is_file():
         out["emulator_stalls"] = json.loads(stalls_p.read_text())["stalls"]
-    out["unexplained"] = [f for f in out.get("faults", [])
-                          if not _explained(f, out.get("emulator_stalls", []))]
     return out
 
 
-#: the safety timeouts of the config below (s): a stale_* fault at t needs a silence of the
-#: device from about t - timeout to t
+#: the safety timeouts of the config below (s): a stale_* fault at t means nothing (fresh)
+#: came from the device over about [t - timeout, t]
 _TIMEOUTS = {"stale_actuator": 0.01, "stale_interaction_sensor": 0.01, "stale_imu": 0.02}
-_SLACK_S = 2e-3
 
 
 def _explained(fault: dict[str, Any], stalls: list[dict[str, float]]) -> bool:
-    """True if the emulator itself stalled over the silence this fault needs (an independent
-    record: ``sim leg --stalls-out``, the same CLOCK_MONOTONIC as the controller's times)."""
+    """True if the emulator itself reports being starved when the fault latched: a stall (a
+    gap > 5 ms between two of its 1 ms steps, from ``sim leg --stalls-out``, on the same
+    CLOCK_MONOTONIC as the controller's times) overlapping ``[t - 2 timeout, t]``. A starved
+    emulator falls behind real time (a run of 6-9 ms gaps leaves its replies tens of ms late),
+    so the data the controller judged stale was late at its source. Any other latch of a
+    ``stale_*`` fault, and every other fault, counts as spurious."""
     timeout = _TIMEOUTS.get(fault["reason"])
     if timeout is None:
         return False
     tf = fault["t_s"]
-    return any(st["t_s"] <= tf - timeout + _SLACK_S and st["t_s"] + st["gap_s"] >= tf - _SLACK_S
+    return any(st["t_s"] <= tf and st["t_s"] + st["gap_s"] >= tf - 2.0 * timeout
                for st in stalls)
 
 
@@ -171,6 +176,15 @@ def inside(args: argparse.Namespace) -> int:
         for w in workers:
             w.terminate()
             w.join()
+    print(json.dumps(summarise(results, args)))
+    return 0
+
+
+def summarise(results: list[dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
+    """The summary line of a set of starts (also recomputed from a log: ``--from-log``)."""
+    for r in results:
+        r["unexplained"] = [f for f in r.get("faults", [])
+                            if not _explained(f, r.get("emulator_stalls", []))]
     codes: dict[str, int] = {}
     for r in results:
         codes[str(r.get("rc"))] = codes.get(str(r.get("rc")), 0) + 1
@@ -191,9 +205,9 @@ def inside(args: argparse.Namespace) -> int:
         "ready_after_s": {"median": statistics.median(to_torque) if to_torque else None,
                           "max": max(to_torque) if to_torque else None},
         "first_faults": [r["faults"][:2] for r in latched][:10],
+        "errors": [r["error"] for r in results if "error" in r],
     }
-    print(json.dumps(summary))
-    return 0
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -204,8 +218,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-load", action="store_true")
     p.add_argument("--keep", default=None, metavar="DIR",
                    help="write the session recordings under DIR (default: a temporary folder)")
+    p.add_argument("--from-log", default=None, metavar="FILE",
+                   help="recompute the summary from the per-start lines of an earlier run")
     p.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.from_log:
+        lines = Path(args.from_log).read_text().splitlines()
+        results = [json.loads(ln) for ln in lines if ln.startswith('{"start"')]
+        print(json.dumps(summarise(results, args)))
+        return 0
     if args.inside:
         return inside(args)
     sys.path.insert(0, str(ROOT))
