@@ -59,7 +59,7 @@ def test_delayed_first_frames_give_no_fault_and_no_early_torque(
     assert t[moving[0]] >= last_first_frame
     enabling = np.nonzero(state >= 1)[0]
     assert t[enabling[0]] >= last_first_frame
-    assert not np.any((state == 4))  # never FAULT
+    assert not np.any(state == 4)  # never FAULT
     # and not much later: every device streams at >= 100 Hz, so ready within 15 ms of the last
     # first frame (the actuator answers the first command after its silence)
     assert s["startup"]["ready_after_s"] <= last_first_frame + 0.015
