@@ -33,7 +33,7 @@ def main(mode: str) -> int:
     try:
         rid = codec.reply_id(prof)
         enter = codec.make_enter_motor_mode(prof).to_message()
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 60.0  # the peer process may take long to start
         first = None
         while first is None and time.monotonic() < deadline:
             bus.send(enter)

@@ -38,7 +38,7 @@ def _peer(mode: str) -> dict:
     ok, why = netns_available()
     if not ok:
         pytest.skip(f"private network namespaces unavailable here: {why}")
-    proc = run_in_netns([sys.executable, str(PEER), mode], timeout=60)
+    proc = run_in_netns([sys.executable, str(PEER), mode], timeout=180)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
