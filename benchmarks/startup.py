@@ -9,12 +9,15 @@ process per core spinning (``--load-procs``, default one per CPU) and, for each 
 its first frame on the bus, then one ``exo-codmp run --config CFG --duration S --record DIR``
 (real time, the deployment entry point: SCHED_FIFO when permitted), and reads its exit status,
 its last line and its ``session.json``; ``sim leg --stalls-out`` records the emulator's own
-stalls. The nominal scenario injects no fault, so a latched fault is either the emulator
-really going silent (it reports being starved at that moment: :func:`_explained`) or
-spurious; one latched before the enable or within 0.1 s after it is a start-up latch.
+stalls. The nominal scenario injects no fault, so a latched fault is the emulator really
+going silent (it reports being starved at that moment: :func:`_explained`), the controller
+itself held off the CPU longer than the timeout (its recording skips those periods; the
+actuator answers commands only, so its last reply is then that old), or spurious; one
+latched before the enable or within 0.1 s after it is a start-up latch.
 Prints one JSON line per start (stderr), then one JSON line: ``starts``, ``exit_codes``
 (status -> count), ``latched`` (starts with any fault), ``startup_latches``,
-``latched_explained_by_emulator_stall``, ``spurious``, ``enable_failed``, ``ready_after_s``
+``latched_explained_by_emulator_stall``, ``latched_explained_by_controller_stall``,
+``controller_stall_max_ms``, ``spurious``, ``enable_failed``, ``ready_after_s``
 (first enable tick to every device ready: median, max), the starts in which the emulator
 stalled > 10 ms, and the first faults seen. ``--from-log FILE`` recomputes that line from
 the per-start lines of an earlier run.
@@ -25,6 +28,8 @@ Skips (exit 0, a note) where private network namespaces are unavailable.
 from __future__ import annotations
 
 import argparse
+import csv
+import itertools
 import json
 import multiprocessing
 import os
@@ -109,6 +114,7 @@ def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
         out["rc"] = proc.returncode
         lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
         out["last_line"] = lines[-1] if lines else ""
+        out["controller_stalls"] = _controller_stalls(rec)
         meta_p = rec / "session.json"
         if meta_p.is_file():
             meta = json.loads(meta_p.read_text())
@@ -131,6 +137,28 @@ def one_start(cfg: Path, tmp: Path, k: int, duration: float) -> dict[str, Any]:
 _TIMEOUTS = {"stale_actuator": 0.01, "stale_interaction_sensor": 0.01, "stale_imu": 0.02}
 
 
+def _controller_stalls(rec: Path) -> list[dict[str, float]]:
+    """Gaps > 5 ms between two ticks of the controller (its own recording's ``time_s``): the
+    loop was held off the CPU and skipped those periods."""
+    csv_p = rec / "pair1_trial1.csv"
+    if not csv_p.is_file():
+        return []
+    with csv_p.open() as fh:
+        rows = csv.DictReader(ln for ln in fh if not ln.startswith("#"))
+        t = [float(r["time_s"]) for r in rows]
+    return [{"t_s": a, "gap_s": b - a} for a, b in itertools.pairwise(t) if b - a > 5e-3]
+
+
+def _stalled(fault: dict[str, Any], stalls: list[dict[str, float]]) -> bool:
+    """A stall overlapping ``[t - 2 timeout, t]`` of this ``stale_*`` fault."""
+    timeout = _TIMEOUTS.get(fault["reason"])
+    if timeout is None:
+        return False
+    tf = fault["t_s"]
+    return any(st["t_s"] <= tf and st["t_s"] + st["gap_s"] >= tf - 2.0 * timeout
+               for st in stalls)
+
+
 def _explained(fault: dict[str, Any], stalls: list[dict[str, float]]) -> bool:
     """True if the emulator itself reports being starved when the fault latched: a stall (a
     gap > 5 ms between two of its 1 ms steps, from ``sim leg --stalls-out``, on the same
@@ -138,12 +166,7 @@ def _explained(fault: dict[str, Any], stalls: list[dict[str, float]]) -> bool:
     emulator falls behind real time (a run of 6-9 ms gaps leaves its replies tens of ms late),
     so the data the controller judged stale was late at its source. Any other latch of a
     ``stale_*`` fault, and every other fault, counts as spurious."""
-    timeout = _TIMEOUTS.get(fault["reason"])
-    if timeout is None:
-        return False
-    tf = fault["t_s"]
-    return any(st["t_s"] <= tf and st["t_s"] + st["gap_s"] >= tf - 2.0 * timeout
-               for st in stalls)
+    return _stalled(fault, stalls)
 
 
 def _startup_latch(r: dict[str, Any]) -> bool:
@@ -183,8 +206,16 @@ def inside(args: argparse.Namespace) -> int:
 def summarise(results: list[dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
     """The summary line of a set of starts (also recomputed from a log: ``--from-log``)."""
     for r in results:
-        r["unexplained"] = [f for f in r.get("faults", [])
-                            if not _explained(f, r.get("emulator_stalls", []))]
+        if "controller_stalls" not in r and args.keep:
+            r["controller_stalls"] = _controller_stalls(Path(args.keep) / f"session{r['start']}")
+        r["by_emulator"] = [f for f in r.get("faults", [])
+                            if _explained(f, r.get("emulator_stalls", []))]
+        # the actuator answers commands only: after the controller itself was held off the
+        # CPU for longer than the timeout, its last reply is that old at the next tick
+        r["by_controller"] = [f for f in r.get("faults", []) if f not in r["by_emulator"]
+                              and _stalled(f, r.get("controller_stalls", []))]
+        r["unexplained"] = [f for f in r.get("faults", []) if f not in r["by_emulator"]
+                            and f not in r["by_controller"]]
     codes: dict[str, int] = {}
     for r in results:
         codes[str(r.get("rc"))] = codes.get(str(r.get("rc")), 0) + 1
@@ -198,7 +229,11 @@ def summarise(results: list[dict[str, Any]], args: argparse.Namespace) -> dict[s
         "exit_codes": codes, "latched": len(latched), "startup_latches": len(startup),
         "enable_failed": sum(1 for r in results if r.get("rc") == 3),
         "latched_explained_by_emulator_stall": sum(
-            1 for r in latched if not r.get("unexplained")),
+            1 for r in latched if not r["unexplained"] and r["by_emulator"]),
+        "latched_explained_by_controller_stall": sum(
+            1 for r in latched if not r["unexplained"] and not r["by_emulator"]),
+        "controller_stall_max_ms": max((st["gap_s"] * 1e3 for r in results
+                                        for st in r.get("controller_stalls", [])), default=None),
         "spurious": sum(1 for r in latched if r.get("unexplained")),
         "starts_with_emulator_stalls_over_10ms": sum(
             1 for r in results if any(st["gap_s"] > 0.01 for st in r.get("emulator_stalls", []))),
