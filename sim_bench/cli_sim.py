@@ -8,20 +8,39 @@
 
 ``--interface udp_multicast`` is refused outside a private network namespace (one line on
 stderr, exit status 2): run it through ``sim_bench.netns.run_in_netns``.
+
+Exit status (:mod:`exo_codmp.cli.exit_codes`): 0 ran to ``--duration`` (the scenario's or the
+trial's end); 130/143 stopped cleanly on SIGINT/SIGTERM; 2 a bad argument. The last line names
+the outcome. ``sim actuator`` and ``sim leg`` ask for SCHED_FIFO (priority 40, below the
+controller's 50) and freeze the garbage collector, as the bench's own device process does:
+an emulated device stands in for hardware with its own processor, and on a loaded machine a
+normal-priority emulator is starved for tens of ms, which the controller rightly reads as
+stale devices (measured: ``benchmarks/startup.py``). Tried, never required.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
 import signal
 import sys
+import threading
+from collections.abc import Iterator
 from typing import Any
 
+from exo_codmp.cli.exit_codes import ExitCode, finish, signal_exit_code
 from exo_codmp.errors import InputError
 
 __all__ = ["register", "run_actuator", "run_leg", "run_rig"]
 
+#: SCHED_FIFO priority the emulators ask for (tried, never required): below the controller's
+#: default 50, above every normal process, so a loaded machine does not starve the emulated
+#: devices (real ones have their own processors)
+_SIM_RT_PRIORITY = 40
+#: A gap between two emulator steps longer than this is reported as a stall (s).
+STALL_S = 5e-3
 _PENDULUM_MASS_KG = 2.0
 _PENDULUM_LENGTH_M = 0.3
 
@@ -68,6 +87,9 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     _bus_args(g)
     g.add_argument("--duration", type=float, default=None, dest="duration_s")
     g.add_argument("--seed", type=int, default=None)
+    g.add_argument("--stalls-out", default=None, metavar="FILE",
+                   help="write the emulator's own stalls (gaps > 5 ms between steps, with "
+                   "their monotonic times) to FILE as JSON")
     g.set_defaults(func=run_leg)
 
 
@@ -82,11 +104,27 @@ def _check_duration(value: float | None) -> None:
         raise InputError(f"must be > 0, got {value!r}", key="--duration")
 
 
+@contextlib.contextmanager
+def _device_priority() -> Iterator[dict[str, Any]]:
+    """SCHED_FIFO at :data:`_SIM_RT_PRIORITY` and a frozen garbage collector for an emulator
+    run as a command (the main thread); yields the real-time report. In another thread (a
+    test serving from a thread) nothing is changed: both are process-wide or thread-local
+    settings a thread should not take over."""
+    from exo_codmp.runtime.loop import gc_frozen, realtime_priority
+
+    if threading.current_thread() is not threading.main_thread():
+        yield {"sched_fifo": False, "notes": ["not the main thread: priority unchanged"]}
+        return
+    with realtime_priority(_SIM_RT_PRIORITY, lock_memory=False) as rt, gc_frozen():
+        yield rt
+
+
 class _Stop:
     """SIGTERM/SIGINT set a flag; the loop exits cleanly."""
 
     def __init__(self) -> None:
         self.stop = False
+        self.signum: int | None = None
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> _Stop:
@@ -99,6 +137,14 @@ class _Stop:
 
     def _handle(self, signum: int, frame: Any) -> None:
         self.stop = True
+        if self.signum is None:
+            self.signum = signum
+
+    def finish(self, command: str, detail: str) -> int:
+        """The last line and the exit status: 0, or the signal's when one stopped us."""
+        if self.signum is None:
+            return finish(command, ExitCode.OK, detail, stopped=True)
+        return finish(command, signal_exit_code(self.signum), detail, stopped=True)
 
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
@@ -125,7 +171,7 @@ def run_actuator(args: argparse.Namespace) -> int:
     tick, sub = 1e-3, 10
     own: dict[tuple[int, bytes], int] = {}
     try:
-        with _Stop() as stop:
+        with _Stop() as stop, _device_priority() as rt:
             t0 = clock.now()
             next_tick = t0 + tick
             while not stop.stop:
@@ -156,7 +202,7 @@ def run_actuator(args: argparse.Namespace) -> int:
     c = emu.counters
     print(f"sim actuator {profile.name} id {emu.motor_id}: {c.frames_rx} frames received, "
           f"{c.replies} replies, {c.timeouts} watchdog timeouts", file=sys.stderr)
-    return 0
+    return stop.finish("sim actuator", f"{clock.now() - t0:.1f} s{_rt_note(rt)}")
 
 
 def run_rig(args: argparse.Namespace) -> int:
@@ -176,7 +222,7 @@ def run_rig(args: argparse.Namespace) -> int:
         bus.shutdown()
     print(f"sim rig: pair {args.pair} trial {args.trial}: {sent} frames in "
           f"{streamer.duration_s:.2f} s of trial", file=sys.stderr)
-    return 0
+    return finish("sim rig", ExitCode.OK, "end of the trial", stopped=True)
 
 
 def run_leg(args: argparse.Namespace) -> int:
@@ -189,15 +235,36 @@ def run_leg(args: argparse.Namespace) -> int:
     if args.seed is not None:
         sc = sc.with_changes(seed=args.seed)
     with Bench(sc, channel=args.channel, interface=args.interface, lockstep=False) as bench, \
-            _Stop() as stop:
+            _Stop() as stop, _device_priority() as rt:
         clock = MonotonicClock()
         t0 = clock.now()
         n = round((args.duration_s or sc.duration_s) / bench.dt_s)
+        # the emulator's own stalls: a gap between two steps longer than STALL_S is a time
+        # its devices sent nothing (what a controller must see as stale)
+        stalls: list[tuple[float, float]] = []
+        prev = t0
         for k in range(n):
             if stop.stop:
                 break
             clock.sleep_until(t0 + k * bench.dt_s)
+            now = clock.now()
+            if now - prev > STALL_S:
+                stalls.append((prev, now - prev))
+            prev = now
             bench.step()
         print(f"sim leg {sc.name}: {bench.t_s:.3f} s, {bench.frames_received} frames received, "
-              f"{bench.frames_sent} sent", file=sys.stderr)
-    return 0
+              f"{bench.frames_sent} sent; {len(stalls)} stalls > {STALL_S * 1e3:g} ms"
+              + (f" (longest {max(g for _, g in stalls) * 1e3:.1f} ms)" if stalls else ""),
+              file=sys.stderr)
+    if args.stalls_out:
+        from pathlib import Path
+
+        Path(args.stalls_out).write_text(json.dumps(
+            {"clock": "time.perf_counter (CLOCK_MONOTONIC)", "stall_s": STALL_S,
+             "stalls": [{"t_s": t, "gap_s": g} for t, g in stalls]}) + "\n")
+    return stop.finish("sim leg", f"{bench.t_s:.3f} s of {sc.name}; {len(stalls)} stalls"
+                       f"{_rt_note(rt)}")
+
+
+def _rt_note(rt: dict[str, Any]) -> str:
+    return "; SCHED_FIFO" if rt.get("sched_fifo") else "; normal priority"
