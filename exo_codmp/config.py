@@ -53,15 +53,11 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from os import PathLike
-from pathlib import Path
 from typing import Any, TypeVar, Union
 
 from exo_codmp.errors import InputError
-
-if sys.version_info >= (3, 11):  # pragma: no cover - version dependent
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from exo_codmp.userfiles import finite_float
+from exo_codmp.userfiles import load_toml as _load_toml_file
 
 __all__ = [
     "ControllerConfig",
@@ -82,12 +78,7 @@ T = TypeVar("T")
 # ----------------------------------------------------------------------------- helpers
 def _finite(name: str, value: float, *, lo: float | None = None, hi: float | None = None,
             lo_open: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"must be a finite number, got {value!r}", key=name)
-    if lo is not None and (value <= lo if lo_open else value < lo):
-        raise InputError(f"must be {'>' if lo_open else '>='} {lo}, got {value!r}", key=name)
-    if hi is not None and value > hi:
-        raise InputError(f"must be <= {hi}, got {value!r}", key=name)
+    finite_float(value, name, lo=lo, hi=hi, lo_open=lo_open)
 
 
 def _positive(name: str, value: float) -> None:
@@ -470,32 +461,15 @@ def check_controller_within_safety(controller: ControllerConfig, safety: SafetyC
 
 # ----------------------------------------------------------------------------- loading
 def load_toml(path: str | PathLike[str]) -> dict[str, Any]:
-    """Parse a TOML file.
+    """Parse a TOML file (:func:`exo_codmp.userfiles.load_toml`: bounded size and nesting).
 
     Raises
     ------
     InputError
-        The file is missing, unreadable or not valid TOML (``source`` names the file and,
-        for syntax errors, ``line`` the line).
+        The file is missing, unreadable, too large, not UTF-8, nested too deeply or not valid
+        TOML (``source`` names the file and, for syntax errors, ``line`` the line).
     """
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror or err}", source=p) from err
-    try:
-        return tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise InputError("not UTF-8 text", source=p) from err
-    except tomllib.TOMLDecodeError as err:
-        line = getattr(err, "lineno", None)
-        msg = getattr(err, "msg", None) or str(err).split(" (at line")[0]
-        if line is None:
-            import re
-
-            m = re.search(r"at line (\d+)", str(err))
-            line = int(m.group(1)) if m else None
-        raise InputError(f"invalid TOML: {msg}", source=p, line=line) from err
+    return _load_toml_file(path)
 
 
 def _join(prefix: str, key: str) -> str:
@@ -524,9 +498,7 @@ def _convert(tp: Any, value: Any, key: str, source: str | None) -> Any:
             return tuple(_convert(inner, v, f"{key}[{i}]", source) for i, v in enumerate(value))
         return (_convert(inner, value, key, source),)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"must be a number, got {value!r}", source=source, key=key)
-        return float(value)
+        return finite_float(value, key, source=source)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(f"must be an integer, got {value!r}", source=source, key=key)

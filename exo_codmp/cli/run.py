@@ -49,8 +49,13 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
     out = sys.stdout if out is None else out
     from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.controller import ExoController
+    from exo_codmp.runtime.reference import find_reference_generator
 
     clock = clock or MonotonicClock()
+    # which code the config makes us run, before anything of it runs
+    gen = find_reference_generator(cfg.reference.generator,
+                                   allow_import_path=cfg.reference.allow_import_path)
+    print(f"reference generator: {gen.describe()}", file=out, flush=True)
     ctl = ExoController.from_config(cfg, bus=bus, record=False)
     ok = True
     try:
@@ -111,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
+    if not (math.isfinite(args.listen) and 0.0 < args.listen <= 3600.0):
+        raise InputError(f"must be a number of seconds in (0, 3600], got {args.listen}",
+                         key="--listen")
     cfg = load_runtime_config(args.config)
     if args.check:
         return check(cfg, listen_s=args.listen)

@@ -228,8 +228,11 @@ class PhaseILC:
     def from_dict(cls, d: Any, *, source: str | None = None) -> PhaseILC:
         """Rebuild from :meth:`to_dict` output (validated)."""
         from exo_codmp.dmp.serialization import check_format, get_float, get_float_list, get_int
+        from exo_codmp.userfiles import check_keys
 
         check_format(d, _FMT, _VERSION, source=source)
+        check_keys(d, ("format", "version", "n_bins", "Q", "L", "c", "bound", "feedforward",
+                       "sums", "counts", "cycles"), source=source, error=DMPInputError)
         n = get_int(d, "n_bins", source=source, minimum=1)
         bound = None if d.get("bound") is None else get_float(d, "bound", source=source)
         try:

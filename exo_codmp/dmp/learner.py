@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -42,6 +41,7 @@ from exo_codmp.dmp.ilc import PhaseILC, bin_interp, fill_bins, phase_bin
 from exo_codmp.dmp.periodic import TWO_PI, PeriodicDMP, discretize
 from exo_codmp.dmp.rls import FullRLS, PerBasisRLS
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import finite_float
 
 __all__ = [
     "CoDMPLearner",
@@ -215,17 +215,9 @@ class LearnerConfig:
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str], table: str | None = None) -> LearnerConfig:
         """Read a config from a TOML file (optionally from ``[table]``)."""
-        if sys.version_info >= (3, 11):
-            import tomllib
-        else:  # pragma: no cover
-            import tomli as tomllib
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError as err:
-            raise DMPInputError("file not found", source=str(path)) from err
-        except tomllib.TOMLDecodeError as err:
-            raise DMPInputError(f"invalid TOML: {err}", source=str(path)) from err
+        from exo_codmp.userfiles import load_toml
+
+        data = load_toml(path, error=DMPInputError)
         if table is not None:
             sub = data.get(table)
             if not isinstance(sub, dict):
@@ -235,12 +227,7 @@ class LearnerConfig:
 
 
 def _num(v: Any, key: str, *, lo: float, strict: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise DMPInputError(f"must be a number, got {type(v).__name__}", key=key)
-    fv = float(v)
-    if not math.isfinite(fv) or fv < lo or (strict and fv == lo):
-        raise DMPInputError(f"must be a finite number {'>' if strict else '>='} {lo}", key=key)
-    return fv
+    return finite_float(v, key, lo=lo, lo_open=strict, error=DMPInputError)
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,9 @@ VERSION = 1
 FloatArray = NDArray[np.float64]
 
 _METHODS = ("lwr", "global")
+# the keys of PeriodicDMP.to_dict(); from_dict refuses any other ("method" may be absent)
+_DICT_KEYS = ("format", "version", "n_basis", "alpha", "beta", "r", "h", "centers", "weights",
+              "goal", "period_s", "y0", "z0", "fitted", "method", "state")
 
 
 @dataclass(frozen=True)
@@ -670,7 +673,7 @@ class PeriodicDMP:
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (floats survive ``json`` bit-exactly: Python writes repr)."""
+        """A JSON-ready dict, keys ``_DICT_KEYS`` (floats survive ``json`` bit-exactly)."""
         return {
             "format": FORMAT,
             "version": VERSION,
@@ -701,8 +704,10 @@ class PeriodicDMP:
             get_int,
             get_mapping,
         )
+        from exo_codmp.userfiles import check_keys
 
         check_format(d, FORMAT, VERSION, source=source)
+        check_keys(d, _DICT_KEYS, source=source, error=DMPInputError)
         n = get_int(d, "n_basis", source=source, minimum=1)
         try:
             dmp = cls(
@@ -725,10 +730,11 @@ class PeriodicDMP:
         dmp.z0 = get_float(d, "z0", source=source)
         dmp.fitted = get_bool(d, "fitted", source=source)
         method = d.get("method")
-        if method is not None and method not in _METHODS:
+        if method is not None and (not isinstance(method, str) or method not in _METHODS):
             raise DMPInputError(f"unknown method {method!r}", source=source, key="method")
         dmp.method = method
         st = get_mapping(d, "state", source=source)
+        check_keys(st, ("y", "z", "phase"), source=source, prefix="state", error=DMPInputError)
         ph = get_float(st, "phase", source=source, prefix="state.")
         if not 0.0 <= ph < TWO_PI:
             raise DMPInputError("must lie in [0, 2 pi)", source=source, key="state.phase")

@@ -9,14 +9,14 @@ shape; nothing is ever executed or imported from a file.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from exo_codmp._atomic import atomic_write_text
 from exo_codmp.dmp._validate import DMPInputError
+from exo_codmp.userfiles import is_finite_number
+from exo_codmp.userfiles import load_json as _load_json_file
 
 __all__ = [
     "check_format",
@@ -39,29 +39,12 @@ def save_json(path: str | os.PathLike[str], data: Mapping[str, Any]) -> None:
     atomic_write_text(path, text + "\n")
 
 
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"non-finite number {name} is not allowed")
-
-
 def load_json(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read a JSON object from ``path``; errors name the file (and line for syntax errors)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise DMPInputError("file not found", source=str(p)) from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise DMPInputError(f"cannot read file ({err})", source=str(p)) from err
-    if not text.strip():
-        raise DMPInputError("file is empty", source=str(p))
-    try:
-        data = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as err:
-        raise DMPInputError(f"invalid JSON: {err.msg}", source=str(p), line=err.lineno) from err
-    except ValueError as err:
-        raise DMPInputError(str(err), source=str(p)) from err
+    """Read a JSON object from ``path`` (:func:`exo_codmp.userfiles.load_json`: bounded size
+    and nesting, no NaN/Infinity); errors name the file (and line for syntax errors)."""
+    data = _load_json_file(path, error=DMPInputError)
     if not isinstance(data, dict):
-        raise DMPInputError("top level must be a JSON object", source=str(p))
+        raise DMPInputError("top level must be a JSON object", source=str(path))
     return data
 
 
@@ -98,10 +81,9 @@ def get_float(d: Mapping[str, Any], key: str, *, source: str | None = None,
         raise DMPInputError(
             f"must be a number, got {type(v).__name__}", source=source, key=prefix + key
         )
-    fv = float(v)
-    if not math.isfinite(fv):
+    if not is_finite_number(v):
         raise DMPInputError("must be finite", source=source, key=prefix + key)
-    return fv
+    return float(v)
 
 
 def get_int(d: Mapping[str, Any], key: str, *, source: str | None = None, minimum: int = 0,
@@ -157,7 +139,7 @@ def get_float_list(d: Mapping[str, Any], key: str, length: int | None, *,
         )
     out: list[float] = []
     for i, x in enumerate(v):
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not is_finite_number(x):
             raise DMPInputError(
                 "must be a finite number", source=source, key=f"{prefix}{key}[{i}]"
             )

@@ -27,13 +27,13 @@ Loading validates the format, the version and every key, rebuilds the DMPs with
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import check_keys, is_finite_number, load_json
 
 if TYPE_CHECKING:  # pragma: no cover
     from exo_codmp.dmp import PeriodicDMP, PhaseILC
@@ -52,6 +52,7 @@ __all__ = [
 MODEL_FORMAT = "exo-codmp/model"
 PARTICIPANT_FORMAT = "exo-codmp/participant-model"
 MODEL_VERSION = 1
+ROLES = ("P1", "P2")
 
 
 @dataclass(frozen=True)
@@ -91,16 +92,7 @@ class FittedModel:
 
 
 def _read_json(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputError("file not found", source=path) from err
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror}", source=path) from err
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as err:
-        raise InputError(f"invalid JSON: {err.msg}", source=path, line=err.lineno) from err
+    return load_json(path)
 
 
 def _get(d: Any, key: str, kind: type | tuple[type, ...], src: Path, where: str,
@@ -114,10 +106,32 @@ def _get(d: Any, key: str, kind: type | tuple[type, ...], src: Path, where: str,
     v = d[key]
     if v is None and optional:
         return None
+    k = f"{where}.{key}" if where else key
     if (isinstance(v, bool) and kind is not bool) or not isinstance(v, kind):
-        raise InputError(f"wrong type {type(v).__name__}", source=src,
-                         key=f"{where}.{key}" if where else key)
+        raise InputError(f"wrong type {type(v).__name__}, expected {_kind_name(kind)}",
+                         source=src, key=k)
+    if isinstance(v, float) and not is_finite_number(v):
+        raise InputError(f"must be a finite number, got {v!r}", source=src, key=k)
+    if isinstance(v, int) and float in (kind if isinstance(kind, tuple) else (kind,)) \
+            and not is_finite_number(v):
+        raise InputError("must be a finite number, got an integer out of range", source=src,
+                         key=k)
     return v
+
+
+def _kind_name(kind: type | tuple[type, ...]) -> str:
+    names = {"str": "a string", "int": "an integer", "float": "a number", "dict": "an object",
+             "list": "an array", "bool": "true or false"}
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if float in kinds:
+        return "a number"
+    return " or ".join(names.get(t.__name__, t.__name__) for t in kinds)
+
+
+def _nested(err: InputError, src: Path, where: str) -> InputError:
+    """``err`` of a nested object, its key prefixed with the object's dotted path."""
+    key = f"{where}.{err.key}" if err.key else where
+    return InputError(err.message, source=src, key=key)
 
 
 def _dmp(d: Any, src: Path, where: str) -> PeriodicDMP:
@@ -126,9 +140,7 @@ def _dmp(d: Any, src: Path, where: str) -> PeriodicDMP:
     try:
         return PeriodicDMP.from_dict(d)
     except InputError as err:
-        raise InputError(err.message, source=src, key=where) from err
-    except (TypeError, ValueError, KeyError) as err:
-        raise InputError(f"invalid DMP: {err}", source=src, key=where) from err
+        raise _nested(err, src, where) from err
 
 
 def _ilc(d: Any, src: Path, where: str) -> PhaseILC | None:
@@ -139,9 +151,7 @@ def _ilc(d: Any, src: Path, where: str) -> PhaseILC | None:
     try:
         return PhaseILC.from_dict(d)
     except InputError as err:
-        raise InputError(err.message, source=src, key=where) from err
-    except (TypeError, ValueError, KeyError) as err:
-        raise InputError(f"invalid ILC state: {err}", source=src, key=where) from err
+        raise _nested(err, src, where) from err
 
 
 def _check_header(d: Any, fmt: str, src: Path) -> None:
@@ -161,20 +171,72 @@ def _sign(d: Any, src: Path, where: str) -> int:
     return int(s)
 
 
+_MODEL_KEYS = ("format", "version", "dataset", "method", "cycles", "learner", "pairs")
+_PAIR_KEYS = ("pair", "trial", "ilc", "participants")
+_PARTICIPANT_KEYS = ("id", "role", "tied_leg", "height_cm", "mass_kg", "coupling_sign", "dmp")
+_PARTICIPANT_FILE_KEYS = ("format", "version", "pair", "trial", "participant", "role",
+                          "coupling_sign", "dmp", "ilc")
+
+
+def _count(d: Any, key: str, src: Path, where: str) -> int:
+    v = _get(d, key, int, src, where)
+    if v < 1:
+        raise InputError(f"must be an integer >= 1, got {v}", source=src,
+                         key=f"{where}.{key}" if where else key)
+    return int(v)
+
+
+def _required_ilc(d: dict[str, Any], src: Path, where: str) -> PhaseILC | None:
+    """``ilc`` must be present: an object, or ``null`` for "no learned state"."""
+    if "ilc" not in d:
+        raise InputError("missing key (write null for a pair without a learned ILC state)",
+                         source=src, key=f"{where}.ilc" if where else "ilc")
+    return _ilc(d["ilc"], src, f"{where}.ilc" if where else "ilc")
+
+
+def _learner(d: Any, src: Path) -> dict[str, Any]:
+    from exo_codmp.dmp import LearnerConfig
+
+    raw = _get(d, "learner", dict, src, "")
+    try:
+        LearnerConfig.from_mapping(raw, source=str(src))
+    except InputError as err:
+        raise _nested(err, src, "learner") from err
+    return dict(raw)
+
+
 def load_model(path: str | os.PathLike[str]) -> FittedModel:
-    """Load and validate a ``model.json`` written by ``exo-codmp fit``."""
+    """Load and validate a ``model.json`` written by ``exo-codmp fit``.
+
+    Every key is checked (unknown keys are refused, errors name the dotted field). Optional
+    per participant, default ``null``: ``tied_leg``, ``height_cm``, ``mass_kg`` (information
+    only). ``pairs[i].ilc`` is required; ``null`` means the pair has no learned ILC state
+    (the runtime then starts the ILC at zero with the learner's ``Q``, ``L``, ``c``).
+    """
     src = Path(path)
     d = _read_json(src)
     _check_header(d, MODEL_FORMAT, src)
+    check_keys(d, _MODEL_KEYS, source=src)
     pairs = []
     raw_pairs = _get(d, "pairs", list, src, "")
+    if not raw_pairs:
+        raise InputError("must hold at least one pair", source=src, key="pairs")
+    seen: set[int] = set()
     for i, p in enumerate(raw_pairs):
         w = f"pairs[{i}]"
+        if not isinstance(p, dict):
+            raise InputError("expected an object", source=src, key=w)
+        check_keys(p, _PAIR_KEYS, source=src, prefix=w)
         parts = {}
         raw_parts = _get(p, "participants", dict, src, w)
-        for role in ("P1", "P2"):
+        check_keys(raw_parts, ROLES, source=src, prefix=f"{w}.participants")
+        for role in ROLES:
             pw = f"{w}.participants.{role}"
             q = _get(raw_parts, role, dict, src, f"{w}.participants")
+            check_keys(q, _PARTICIPANT_KEYS, source=src, prefix=pw)
+            if "role" in q and q["role"] != role:
+                raise InputError(f"must be {role!r} (the participant's slot), got {q['role']!r}",
+                                 source=src, key=f"{pw}.role")
             parts[role] = FittedParticipant(
                 id=_get(q, "id", str, src, pw), role=role, coupling_sign=_sign(q, src, pw),
                 dmp=_dmp(_get(q, "dmp", dict, src, pw), src, f"{pw}.dmp"),
@@ -182,16 +244,20 @@ def load_model(path: str | os.PathLike[str]) -> FittedModel:
                 height_cm=_get(q, "height_cm", (int, float), src, pw, optional=True),
                 mass_kg=_get(q, "mass_kg", (int, float), src, pw, optional=True),
             )
+        number = _count(p, "pair", src, w)
+        if number in seen:
+            raise InputError(f"pair {number} appears twice", source=src, key=f"{w}.pair")
+        seen.add(number)
         pairs.append(FittedPair(
-            pair=_get(p, "pair", int, src, w), trial=_get(p, "trial", int, src, w),
-            ilc=_ilc(p.get("ilc"), src, f"{w}.ilc"), participants=parts,
+            pair=number, trial=_count(p, "trial", src, w),
+            ilc=_required_ilc(p, src, w), participants=parts,
         ))
     method = _get(d, "method", str, src, "")
     if method not in ("paper", "improved"):
         raise InputError(f"unknown method {method!r}", source=src, key="method")
     return FittedModel(
         dataset=_get(d, "dataset", str, src, ""), method=method,
-        cycles=_get(d, "cycles", int, src, ""), learner=_get(d, "learner", dict, src, ""),
+        cycles=_count(d, "cycles", src, ""), learner=_learner(d, src),
         pairs=tuple(pairs),
     )
 
@@ -203,9 +269,12 @@ def load_participant_model(
     src = Path(path)
     d = _read_json(src)
     _check_header(d, PARTICIPANT_FORMAT, src)
+    check_keys(d, _PARTICIPANT_FILE_KEYS, source=src)
     head = {
-        "pair": _get(d, "pair", int, src, ""), "trial": _get(d, "trial", int, src, ""),
+        "pair": _count(d, "pair", src, ""), "trial": _count(d, "trial", src, ""),
         "participant": _get(d, "participant", str, src, ""),
         "role": _get(d, "role", str, src, ""), "coupling_sign": _sign(d, src, ""),
     }
-    return head, _dmp(_get(d, "dmp", dict, src, ""), src, "dmp"), _ilc(d.get("ilc"), src, "ilc")
+    if head["role"] not in ROLES:
+        raise InputError(f"must be 'P1' or 'P2', got {head['role']!r}", source=src, key="role")
+    return head, _dmp(_get(d, "dmp", dict, src, ""), src, "dmp"), _required_ilc(d, src, "")

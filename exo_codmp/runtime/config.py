@@ -23,6 +23,7 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
 
     [reference]
     generator = "codmp"            # entry point of group exo_codmp.reference_generators
+    # allow_import_path = true     # opt-in: also accept generator = "package.module:factory"
     model = "fit-out/model.json"   # relative paths are relative to this file
     pair = 1
     participant = "P1"
@@ -56,6 +57,7 @@ from exo_codmp.config import (
     load_toml,
 )
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import finite_float
 
 __all__ = [
     "ActuatorConfig",
@@ -70,12 +72,7 @@ __all__ = [
 
 def _num(key: str, v: float, *, lo: float | None = None, hi: float | None = None,
          open_lo: bool = False) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise InputError(f"must be a finite number, got {v!r}", key=key)
-    if lo is not None and (v < lo or (open_lo and v == lo)):
-        raise InputError(f"must be {'>' if open_lo else '>='} {lo}, got {v!r}", key=key)
-    if hi is not None and v > hi:
-        raise InputError(f"must be <= {hi}, got {v!r}", key=key)
+    finite_float(v, key, lo=lo, hi=hi, lo_open=open_lo)
 
 
 @dataclass(frozen=True)
@@ -139,11 +136,18 @@ class ReferenceConfig:
     lever_arm_m: float = 0.15
     interaction_sign: int = 1
     online_regression: bool = False
+    allow_import_path: bool = False
     options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not self.generator:
+        if not isinstance(self.generator, str) or not self.generator:
             raise InputError("must name a generator", key="generator")
+        if ":" in self.generator and self.allow_import_path is not True:
+            raise InputError(
+                f"{self.generator!r} is a code path, not a registered generator name; a config "
+                "names installed plug-ins only (entry points of exo_codmp.reference_generators)"
+                "; set allow_import_path = true in [reference] to load code by path",
+                key="generator")
         _num("lever_arm_m", self.lever_arm_m, lo=0.01, hi=1.0)
         if self.interaction_sign not in (1, -1):
             raise InputError("must be 1 or -1", key="interaction_sign")

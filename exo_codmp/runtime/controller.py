@@ -263,7 +263,10 @@ class ExoController:
             open_bus,
         )
         from exo_codmp.model import LegModel
-        from exo_codmp.runtime.reference import load_reference_generator
+        from exo_codmp.runtime.reference import (
+            build_reference_generator,
+            find_reference_generator,
+        )
 
         owns = bus is None
         aprof = load_actuator_profile(config.actuator.profile)
@@ -272,8 +275,10 @@ class ExoController:
         model = LegModel.from_config(config.model)
         safe = SafeController(model, config.controller, config.safety)
         if generator is None:
-            generator = load_reference_generator(config.reference.generator,
-                                                 config.reference.generator_options())
+            generator = build_reference_generator(
+                find_reference_generator(config.reference.generator,
+                                         allow_import_path=config.reference.allow_import_path),
+                config.reference.generator_options())
         if bus is None:
             bus = open_bus(**config.bus.kwargs())
         node = CanNode(bus, owns_bus=owns, send_errors="count", listeners=listeners)

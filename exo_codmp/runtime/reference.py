@@ -50,11 +50,14 @@ from exo_codmp.signals import HeelStrikeDetector
 __all__ = [
     "ENTRY_POINT_GROUP",
     "FourierReference",
+    "GeneratorSource",
     "Measurements",
     "Reference",
     "ReferenceGenerator",
     "ThighPhaseEstimator",
     "available_reference_generators",
+    "build_reference_generator",
+    "find_reference_generator",
     "fourier_factory",
     "load_reference_generator",
 ]
@@ -650,16 +653,92 @@ def available_reference_generators() -> dict[str, str]:
     return dict(sorted(found.items()))
 
 
-def load_reference_generator(
-    name: str, options: Mapping[str, Any] | None = None, /, **kwargs: Any
-) -> ReferenceGenerator:
-    """Build the generator ``name`` with ``options`` (and keyword arguments).
+@dataclass(frozen=True)
+class GeneratorSource:
+    """Which code a generator name stands for (what ``run --check`` prints).
+
+    Attributes
+    ----------
+    name:
+        The name as given (``"codmp"``, or ``"package.module:factory"``).
+    target:
+        The ``module:object`` that will be called.
+    kind:
+        ``"entry point"`` (installed plug-in), ``"built-in"`` (this package, found without
+        installation metadata) or ``"import path"`` (a ``module:factory`` path, opt-in).
+    factory:
+        The callable ``factory(**options) -> ReferenceGenerator``.
+    """
+
+    name: str
+    target: str
+    kind: str
+    factory: Callable[..., Any]
+
+    def describe(self) -> str:
+        return f"{self.name} -> {self.target} ({self.kind})"
+
+
+def find_reference_generator(name: str, *, allow_import_path: bool = False,
+                             key: str = "reference.generator") -> GeneratorSource:
+    """Resolve a generator name to its factory without building it.
 
     Parameters
     ----------
     name:
         An entry-point name of group ``exo_codmp.reference_generators`` (``"codmp"``,
-        ``"fourier"``, or one another package installs), or ``"module:factory"``.
+        ``"fourier"``, or one another installed package registers) or, only with
+        ``allow_import_path``, a ``"module:factory"`` path.
+    allow_import_path:
+        Accept a ``module:factory`` path (which imports and calls any importable object).
+        Off by default: a configuration file names installed plug-ins only; a config opts
+        in with ``[reference] allow_import_path = true`` (``docs/runtime.md``).
+
+    Raises
+    ------
+    InputError
+        A path without the opt-in, an unknown name, or a factory that cannot be imported
+        (``key`` names the config key).
+    """
+    if not isinstance(name, str) or not name:
+        raise InputError("must name a generator", key=key)
+    if ":" in name:
+        if not allow_import_path:
+            raise InputError(f"{name!r} is a code path, not a registered generator name "
+                             "(set allow_import_path = true to load code by path)", key=key)
+        return GeneratorSource(name, name, "import path", _resolve(name, key))
+    eps = {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    if name in eps:
+        try:
+            factory = eps[name].load()
+        except (ImportError, AttributeError) as err:
+            raise InputError(f"cannot load generator {name!r}: {err}", key=key) from err
+        return GeneratorSource(name, eps[name].value, "entry point", factory)
+    if name in _BUILTIN:
+        return GeneratorSource(name, _BUILTIN[name], "built-in", _resolve(_BUILTIN[name], key))
+    known = ", ".join(available_reference_generators())
+    raise InputError(f"unknown reference generator {name!r} (known: {known})", key=key)
+
+
+def build_reference_generator(source: GeneratorSource, options: Mapping[str, Any] | None = None
+                              ) -> ReferenceGenerator:
+    """Call the factory of ``source`` with ``options``; check it built a generator."""
+    gen = source.factory(**dict(options or {}))
+    if not isinstance(gen, ReferenceGenerator):
+        raise InputError(f"{source.name!r} did not build a ReferenceGenerator "
+                         "(reset/update/summary)", key="reference.generator")
+    return gen
+
+
+def load_reference_generator(
+    name: str, options: Mapping[str, Any] | None = None, /, **kwargs: Any
+) -> ReferenceGenerator:
+    """Build the generator ``name`` with ``options`` (and keyword arguments).
+
+    The Python API for a host controller: ``name`` is an entry-point name of group
+    ``exo_codmp.reference_generators`` (``"codmp"``, ``"fourier"``, or one another package
+    installs) or a ``"module:factory"`` path (code calling code). A runtime config accepts a
+    path only with ``allow_import_path = true`` (:func:`find_reference_generator`).
 
     Raises
     ------
@@ -667,25 +746,5 @@ def load_reference_generator(
         Unknown name, a factory that cannot be imported, or an object that does not implement
         :class:`ReferenceGenerator`.
     """
-    opts = {**(options or {}), **kwargs}
-    if ":" in name:
-        factory = _resolve(name, "reference.generator")
-    else:
-        eps = {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
-        if name in eps:
-            try:
-                factory = eps[name].load()
-            except ImportError as err:
-                raise InputError(f"cannot load generator {name!r}: {err}",
-                                 key="reference.generator") from err
-        elif name in _BUILTIN:
-            factory = _resolve(_BUILTIN[name], "reference.generator")
-        else:
-            known = ", ".join(available_reference_generators())
-            raise InputError(f"unknown reference generator {name!r} (known: {known})",
-                             key="reference.generator")
-    gen = factory(**opts)
-    if not isinstance(gen, ReferenceGenerator):
-        raise InputError(f"{name!r} did not build a ReferenceGenerator (reset/update/summary)",
-                         key="reference.generator")
-    return gen
+    source = find_reference_generator(name, allow_import_path=True)
+    return build_reference_generator(source, {**(options or {}), **kwargs})
