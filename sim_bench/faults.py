@@ -41,6 +41,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import is_finite_number
 
 __all__ = [
     "CAN_ERR_BUSERROR",
@@ -98,8 +99,7 @@ class FaultSpec:
                              f"{', '.join(sorted(FAULT_KINDS))})", key="kind")
         for name in ("start_s", "end_s"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value)) or value < 0:
+            if not is_finite_number(value) or value < 0:
                 raise InputError(f"must be a finite number >= 0, got {value!r}", key=name)
         if not self.end_s > self.start_s:
             raise InputError("must be > start_s", key="end_s")
@@ -114,7 +114,7 @@ class FaultSpec:
                 value = self.params[name]
                 if isinstance(value, bool) or not isinstance(value, typ):
                     raise InputError(f"wrong type {type(value).__name__}", key=f"params.{name}")
-                if isinstance(value, float) and not math.isfinite(value):
+                if isinstance(value, (int, float)) and not is_finite_number(value):
                     raise InputError("must be finite", key=f"params.{name}")
                 full[name] = value
             elif default is _REQUIRED:

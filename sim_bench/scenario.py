@@ -45,19 +45,14 @@ from __future__ import annotations
 
 import math
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import is_finite_number, load_toml
 from sim_bench.faults import FaultSpec
 from sim_bench.firmware import FirmwareParams
 from sim_bench.plant import PlantParams
@@ -189,17 +184,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not path.exists():
             raise ScenarioError(f"unknown scenario {text_name!r} (bundled: "
                                 f"{', '.join(list_scenarios())})", key="scenario")
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise ScenarioError(f"cannot read: {err.strerror or err}", source=path) from err
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise ScenarioError("not UTF-8 text", source=path) from err
-    except tomllib.TOMLDecodeError as err:
-        line = getattr(err, "lineno", None)
-        raise ScenarioError(f"not valid TOML: {err}", source=path, line=line) from err
+    data = load_toml(path, error=ScenarioError)
     return parse_scenario(data, source=str(path))
 
 
@@ -216,7 +201,7 @@ def _table(data: Any, src: str | None, key: str) -> dict[str, Any]:
 def _number(value: Any, src: str | None, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _err(f"must be a number, got {type(value).__name__}", src, key)
-    if not math.isfinite(value):
+    if not is_finite_number(value):
         raise _err("must be finite", src, key)
     return float(value)
 
@@ -293,7 +278,7 @@ def _events(items: Any, src: str | None, duration_s: float) -> tuple[EventSpec, 
         item = _table(item, src, key)
         _unknown(item, ("kind", "start_s", "end_s", "params"), src, key)
         kind = item.get("kind")
-        if kind not in EVENT_KINDS:
+        if not isinstance(kind, str) or kind not in EVENT_KINDS:
             raise _err(f"unknown event kind {kind!r} (known: {', '.join(EVENT_KINDS)})", src,
                        f"{key}.kind")
         start, end = _window(item, src, key, duration_s)
@@ -344,7 +329,8 @@ def _expectations(table: Any, src: str | None) -> dict[str, Any]:
         if not ok:
             raise _err("must be a number, boolean, string or list of strings", src,
                        f"expectations.{key}")
-        if isinstance(value, float) and not math.isfinite(value):
+        if isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and not is_finite_number(value):
             raise _err("must be finite", src, f"expectations.{key}")
     return dict(table)
 

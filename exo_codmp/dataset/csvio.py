@@ -8,6 +8,7 @@ scan run, to name the first bad line and column. Empty cells and ``nan`` read as
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +23,11 @@ from exo_codmp.dataset.errors import (
     MissingFileError,
     NonNumericError,
 )
+from exo_codmp.userfiles import MAX_CSV_BYTES, decode_text, read_bytes
 
 __all__ = ["CsvTable", "format_csv", "parse_csv_text", "read_csv"]
+
+_NEWLINE = re.compile(r"\r\n|\r|\n")
 
 
 @dataclass(frozen=True)
@@ -45,13 +49,16 @@ def read_csv(path: Path, display: str | None = None) -> CsvTable:
         raise MissingFileError("file not found", source=src)
     if not path.is_file():
         raise MissingFileError("not a regular file", source=src)
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as err:
-        line = raw[: err.start].count(b"\n") + 1
-        raise NonNumericError("not UTF-8 text", source=src, line=line) from err
-    return parse_csv_text(text, src)
+    raw = read_bytes(path, source=src, max_bytes=MAX_CSV_BYTES, error=FormatError)
+    return parse_csv_text(decode_text(raw, source=src, error=NonNumericError), src)
+
+
+def _refuse_non_ascii(row: str, names: list[str], source: str, line: int) -> None:
+    for c, cell in enumerate(row.split(",")):
+        if not cell.isascii():
+            raise NonNumericError(f"not a number: {cell.strip()[:40]!r} (numbers are ASCII "
+                                  "digits, sign, '.', 'e')", source=source, line=line,
+                                  column=names[c] if c < len(names) else c + 1)
 
 
 def _cell_error(cell: str) -> str | None:
@@ -73,7 +80,11 @@ def parse_csv_text(text: str, source: str) -> CsvTable:
     """Parse the text of a trial CSV (see module docstring); errors name ``source``."""
     if text.strip() == "":
         raise EmptyFileError("empty file", source=source)
-    lines = text.splitlines()
+    # lines end at "\n", "\r\n" or "\r" only (universal newlines): str.splitlines would also
+    # split at U+2028, U+0085, form feeds... and so shift every line number after them
+    lines = _NEWLINE.split(text)
+    if lines and lines[-1] == "":
+        lines.pop()
     comments: list[str] = []
     header_idx = -1
     for i, ln in enumerate(lines):
@@ -102,6 +113,8 @@ def parse_csv_text(text: str, source: str) -> CsvTable:
         s = lines[i].strip()
         if s == "" or s.startswith("#"):
             continue
+        if not s.isascii():  # numbers are ASCII: "１２" or "٣" is not a number here
+            _refuse_non_ascii(s, names, source, i + 1)
         body.append(s)
         numbers.append(i + 1)
     if not body:

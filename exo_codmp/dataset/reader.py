@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -31,11 +30,7 @@ from exo_codmp.dataset.model import (
     RawTrial,
     TrialEntry,
 )
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from exo_codmp.userfiles import decode_text, parse_toml, read_bytes
 
 if TYPE_CHECKING:
     from exo_codmp.dataset.model import ProcessedTrial
@@ -50,6 +45,11 @@ TOP_KEYS = {"format", "version", "name", "description", "participants", "trials"
 PARTICIPANT_KEYS = {"id", "pair", "role", "tied_leg", "sex", "age", "height_cm", "mass_kg",
                     "dominant_leg", "notes"}
 TRIAL_KEYS = {"pair", "trial", "file", "yaw0_deg", "notes"}
+#: Largest magnitude accepted in a CSV cell, by the column's unit suffix (docs/dataset-format.md):
+#: a guard against corrupt files (far beyond any human gait), so that no later arithmetic
+#: overflows. ``time_s`` is bounded by :data:`TIME_LIMIT_S`.
+VALUE_LIMITS = {"_deg": 3600.0, "_n": 1.0e6}
+TIME_LIMIT_S = 1.0e9
 
 
 # --------------------------------------------------------------------------- TOML
@@ -90,24 +90,12 @@ def read_toml(path: Path, display: str) -> tuple[dict[str, Any], str]:
         raise MissingFileError("file not found", source=display)
     if not path.is_file():
         raise MissingFileError("not a regular file", source=display)
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        line = raw[: err.start].count(b"\n") + 1
-        raise TomlSyntaxError("not UTF-8 text", source=display, line=line) from err
+    _check_inside(path, path.parent, display)
+    raw = read_bytes(path, source=display, error=FormatError)
+    text = decode_text(raw, source=display, error=TomlSyntaxError)
     if text.strip() == "":
         raise EmptyFileError("empty file", source=display)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        msg = str(err)
-        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
-        tline: int | None = int(m.group(1)) if m else None
-        tcol: int | None = int(m.group(2)) if m else None
-        msg = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", msg)
-        raise TomlSyntaxError(f"invalid TOML: {msg}", source=display, line=tline,
-                              column=tcol) from err
+    doc = parse_toml(text, source=display, error=TomlSyntaxError)
     return doc, text
 
 
@@ -240,6 +228,18 @@ def _check_relative(file: str, source: str, key: str, line: int | None) -> None:
                               source=source, key=key, line=line)
 
 
+def _check_inside(path: Path, root: Path, display: str) -> None:
+    """Refuse a file (a symlink) that resolves outside the dataset folder ``root``."""
+    try:
+        target = path.resolve()
+        target.relative_to(root.resolve())
+    except (OSError, RuntimeError) as err:  # a symlink loop
+        raise PathEscapeError(f"cannot resolve the path: {err}", source=display) from err
+    except ValueError:
+        raise PathEscapeError("resolves outside the dataset folder (a symlink?); copy the file "
+                              "into the folder instead", source=display) from None
+
+
 def resolve_inside(root: Path, file: str, source: str, key: str) -> Path:
     """``root / file`` after checking it stays inside ``root`` (symlinks resolved)."""
     _check_relative(file, source, key, None)
@@ -270,6 +270,7 @@ def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
     if nan_t.size:
         raise NonNumericError("time_s must not be empty or NaN", source=source,
                               line=int(table.line_numbers[nan_t[0]]), column="time_s")
+    _check_magnitudes(table, source)
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         k = int(bad[0]) + 1
@@ -324,6 +325,25 @@ def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
                 f"grf_p{k}_n or heel_strike_p{k}", source=source, line=hl,
                 column=f"heel_p{k}_n")
     return force_kind, events_kind, events_col
+
+
+def _check_magnitudes(table: CsvTable, source: str) -> None:
+    """Refuse a cell beyond :data:`VALUE_LIMITS` / :data:`TIME_LIMIT_S` (NaN is allowed)."""
+    for j, name in enumerate(table.names):
+        if name == "time_s":
+            limit = TIME_LIMIT_S
+        else:
+            limit = next((v for suf, v in VALUE_LIMITS.items() if name.endswith(suf)), None)
+            if limit is None:
+                continue
+        col = table.data[:, j]
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(np.abs(col) > limit)
+        if bad.size:
+            r = int(bad[0])
+            raise NonNumericError(f"value {col[r]:.6g} is beyond the plausible range "
+                                  f"+-{limit:g} for this column", source=source,
+                                  line=int(table.line_numbers[r]), column=name)
 
 
 # --------------------------------------------------------------------------- Dataset

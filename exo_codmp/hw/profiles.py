@@ -10,19 +10,14 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 import exo_codmp
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import is_finite_number, load_toml
 
 __all__ = [
     "ACTUATOR_SCHEMA",
@@ -360,7 +355,7 @@ class _Table:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ProfileError(f"must be a number, got {type(v).__name__}",
                                source=self.source, key=self._key(key))
-        if not math.isfinite(v):
+        if not is_finite_number(v):
             raise ProfileError("must be finite", source=self.source, key=self._key(key))
         return float(v)
 
@@ -371,6 +366,9 @@ class _Table:
         if (not isinstance(v, list) or len(v) != 2
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
             raise ProfileError("must be a list of two numbers [min, max]",
+                               source=self.source, key=self._key(key))
+        if not all(is_finite_number(x) for x in v):
+            raise ProfileError("range must be finite",
                                source=self.source, key=self._key(key))
         rng = (float(v[0]), float(v[1]))
         _check_range(rng, self.source, self._key(key))
@@ -428,16 +426,9 @@ class _Table:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProfileError("no such profile file", source=path) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ProfileError(f"cannot read: {err}", source=path) from err
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ProfileError(f"invalid TOML: {err}", source=path) from err
+    if not path.exists():
+        raise ProfileError("no such profile file", source=path)
+    return load_toml(path, error=ProfileError)
 
 
 def _actuator_from_dict(data: dict[str, Any], path: Path) -> ActuatorProfile:

@@ -26,7 +26,8 @@ from exo_codmp.dataset import (
 )
 from exo_codmp.errors import InputError
 
-finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)  # the reader's limit (N)
+angle = st.floats(-3600, 3600, allow_nan=False, allow_infinity=False)  # its limit for *_deg
 
 
 @settings(max_examples=40, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -46,10 +47,11 @@ def test_write_then_read_gives_the_same_columns(tmp_path_factory: pytest.TempPat
         return  # float addition collapsed two stamps; not a valid trial
     cols: dict[str, np.ndarray] = {"time_s": t}
     for name in ("knee_p1_deg", "knee_p2_deg", "grf_p1_n", "grf_p2_n"):
-        cols[name] = np.asarray(data.draw(st.lists(finite, min_size=n, max_size=n)))
+        cells = angle if name.endswith("_deg") else finite
+        cols[name] = np.asarray(data.draw(st.lists(cells, min_size=n, max_size=n)))
     if force == "force_n+yaw_deg":
         cols["force_n"] = np.asarray(data.draw(st.lists(finite, min_size=n, max_size=n)))
-        cols["yaw_deg"] = np.asarray(data.draw(st.lists(finite, min_size=n, max_size=n)))
+        cols["yaw_deg"] = np.asarray(data.draw(st.lists(angle, min_size=n, max_size=n)))
     elif force == "force_sagittal_n":
         cols["force_sagittal_n"] = np.asarray(data.draw(st.lists(finite, min_size=n,
                                                                  max_size=n)))
