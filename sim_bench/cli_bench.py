@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from exo_codmp.build_info import compiled_core
-from exo_codmp.errors import InputError
+from exo_codmp.errors import ExoCodmpError, InputError
 
 __all__ = ["BenchRun", "default_model_path", "register", "run", "run_bench"]
 
@@ -232,7 +232,7 @@ def run_bench(
     n_ticks = round(scenario.duration_s / scenario.dt_s)
     listeners: list[Any] = []
     if can_log:
-        listeners.append(can.Logger(can_log))
+        listeners.append(open_can_log(can_log))
     with tempfile.TemporaryDirectory(prefix="exo_codmp_bench_") as tmp:
         cfg = bench_runtime_config(scenario, model, Path(tmp), channel=ch)
         if bus == "lockstep":
@@ -561,7 +561,12 @@ def _bench_process_main(argv: list[str]) -> int:
     sc = sc.with_changes(**ch)
     n = round(sc.duration_s / sc.dt_s)
     truth = _TruthLog(n + 8)
-    with Bench(sc, channel=a.channel, interface=a.interface, lockstep=False) as bench:
+    try:
+        bench_cm = Bench(sc, channel=a.channel, interface=a.interface, lockstep=False)
+    except (ExoCodmpError, OSError) as err:  # the parent prints it as its one error line
+        print(f"error: {err}", flush=True)
+        return 2
+    with bench_cm as bench:
         clock = MonotonicClock()
         print("ready", flush=True)
         line = sys.stdin.readline()  # the controller says when it is ready
@@ -642,7 +647,6 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
                     model_path: Path | None, can_log: str | None,
                     threaded: bool = False) -> BenchRun:
     """Controller here, bench in a child process, real time over a real transport."""
-    import can
 
     from exo_codmp.hw import open_bus
     from exo_codmp.runtime.clock import MonotonicClock
@@ -660,12 +664,16 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert child.stdin is not None and child.stdout is not None
         try:
-            if child.stdout.readline().strip() != "ready":
-                raise InputError("the bench process did not start", key="bus")
+            first = child.stdout.readline().strip()
+            if first.startswith("error: "):
+                raise InputError(f"the bench process could not start: {first[7:]}",
+                                 key="--bus")
+            if first != "ready":
+                raise InputError("the bench process did not start", key="--bus")
             cfg = bench_runtime_config(scenario, model, Path(tmp), interface=interface,
                                        channel=channel)
             bus = open_bus(**cfg.bus.kwargs())
-            listeners: list[Any] = [can.Logger(can_log)] if can_log else []
+            listeners: list[Any] = [open_can_log(can_log)] if can_log else []
             ctl = ExoController.from_config(cfg, bus=bus, recovery=RecoveryConfig(
                 auto_reenable=True), listeners=tuple(listeners))
             clock = MonotonicClock()
@@ -778,6 +786,34 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.set_defaults(func=run)
 
 
+def check_can_log_name(path: str) -> None:
+    """Refuse a ``--can-log`` name whose suffix python-can cannot write (before any run)."""
+    from can.io.logger import MESSAGE_WRITERS
+
+    suffixes = [s.lower() for s in Path(path).suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    if not suffixes or suffixes[-1] not in MESSAGE_WRITERS:
+        known = ", ".join(sorted(MESSAGE_WRITERS))
+        raise InputError(f"unknown CAN log format {''.join(Path(path).suffixes) or '(none)'!r}"
+                         f" for {path!r} (python-can writes {known}; add .gz to compress)",
+                         key="--can-log")
+
+
+def open_can_log(path: str) -> Any:
+    """``can.Logger(path)``; a name python-can refuses is the user's mistake (one line)."""
+    import can
+
+    check_can_log_name(path)
+    try:
+        return can.Logger(path)
+    except ValueError as err:
+        raise InputError(f"{err}", key="--can-log") from err
+    except OSError as err:
+        raise InputError(f"cannot write {path!r}: {err.strerror or err}",
+                         key="--can-log") from err
+
+
 def _scenario_from_args(args: argparse.Namespace) -> Any:
     from sim_bench import load_scenario
 
@@ -843,6 +879,8 @@ def run(args: argparse.Namespace) -> int:
     from sim_bench.netns import in_private_netns, netns_available, netns_command
 
     sc = _scenario_from_args(args)
+    if args.can_log is not None:
+        check_can_log_name(args.can_log)
     model = Path(args.model) if args.model else None
     if model is not None:
         from exo_codmp.evaluation import load_model
