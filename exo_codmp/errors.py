@@ -65,7 +65,8 @@ class InputError(ExoCodmpError, ValueError):
     def _format(self) -> str:
         where: list[str] = []
         if self.source is not None:
-            where.append(self.source if self.line is None else f"{self.source}:{self.line}")
+            src = _printable(self.source)
+            where.append(src if self.line is None else f"{src}:{self.line}")
         elif self.line is not None:
             where.append(f"line {self.line}")
         if self.column is not None:
@@ -73,6 +74,15 @@ class InputError(ExoCodmpError, ValueError):
         if self.key is not None:
             where.append(f"key {self.key!r}")
         return ": ".join([*where, self.message]) if where else self.message
+
+
+def _printable(text: str) -> str:
+    """``text`` with line breaks and other unprintable characters escaped (a file name may hold
+    a U+2028 or a newline: the message must stay one line)."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
 
 
 class NotFittedError(ExoCodmpError, RuntimeError):

@@ -6,6 +6,13 @@ through the ``exo_codmp.cli`` entry-point group, so this package never imports t
 
 Exit status: 0 success, 1 failure of the run itself, 2 a user mistake (bad file, bad
 argument), printed as one line on stderr without a traceback, 130 interrupted.
+
+Any other exception is a bug (ours, or a foreign error nobody turned into an
+:class:`~exo_codmp.errors.InputError`): it is printed as ONE line naming its type, its message
+and the innermost place it was raised (``exo-codmp: internal error: KeyError: 'x' (at
+exo_codmp/foo.py:12 in bar) ...``) with exit status 1; it is not hidden, but a user sees one
+line rather than a traceback. ``EXO_CODMP_DEBUG=1`` in the environment shows the full
+traceback instead (the exception propagates).
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import argparse
 import importlib
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 
@@ -71,7 +79,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    except Exception as err:  # a bug: one line naming it (EXO_CODMP_DEBUG=1: the traceback)
+        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+            raise
+        print(f"exo-codmp: {internal_error_line(err)}", file=sys.stderr)
+        return 1
     return int(rc or 0)
+
+
+#: Set to 1 to let unexpected exceptions propagate with their traceback.
+DEBUG_ENV = "EXO_CODMP_DEBUG"
+
+
+def internal_error_line(err: BaseException) -> str:
+    """One line for an unexpected exception: type, message and where it was raised."""
+    frames = traceback.extract_tb(err.__traceback__)
+    where = ""
+    if frames:
+        f = frames[-1]
+        path = f.filename
+        for marker in ("/exo_codmp/", "/sim_bench/"):
+            if marker in path:
+                path = path[path.rindex(marker) + 1:]
+                break
+        where = f" (at {path}:{f.lineno} in {f.name})"
+    msg = " ".join(str(err).split())
+    if len(msg) > 300:
+        msg = msg[:300] + "..."
+    return (f"internal error: {type(err).__name__}: {msg}{where}; this is a bug, please "
+            f"report it (set {DEBUG_ENV}=1 for the traceback)")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from exo_codmp.dataset.errors import FormatError, TrialNotUsableError
+from exo_codmp.userfiles import is_finite_number
 
 __all__ = [
     "FORMAT",
@@ -42,7 +42,7 @@ def _is_int(v: object) -> bool:
 
 
 def _is_num(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    return is_finite_number(v)
 
 
 def _fail(msg: str, key: str, source: str | None, line: int | None = None) -> FormatError:

@@ -370,7 +370,9 @@ class CoDMPReference:
         model = load_model(path)
         pairs = [p for p in model.pairs if pair is None or p.pair == pair]
         if not pairs:
-            raise InputError(f"no pair {pair} in the model", source=path, key="reference.pair")
+            raise InputError(f"no pair {pair} in the model {str(path)!r} (pairs: "
+                             f"{', '.join(str(p.pair) for p in model.pairs)})",
+                             key="reference.pair")
         fp = pairs[0]
         part = fp.participants.get(participant)
         if part is None:
@@ -378,8 +380,8 @@ class CoDMPReference:
                 if cand.id == participant:
                     part = cand
         if part is None:
-            raise InputError(f"no participant {participant!r} in pair {fp.pair}", source=path,
-                             key="reference.participant")
+            raise InputError(f"no participant {participant!r} in pair {fp.pair} of the model "
+                             f"{str(path)!r}", key="reference.participant")
         learner = model.learner or {}
         ilc = fp.ilc
         if ilc is None:

@@ -57,7 +57,7 @@ from exo_codmp.config import (
     load_toml,
 )
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import finite_float
+from exo_codmp.userfiles import finite_float, is_finite_number
 
 __all__ = [
     "ActuatorConfig",
@@ -234,7 +234,7 @@ def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:
     if "source" in data:
         raise InputError("unknown key", source=p, key="source")
     rate = data.get("rate_hz", 1000.0)
-    if isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0:
+    if is_finite_number(rate) and rate > 0:
         # controller.dt_s / safety.dt_s default to the loop period
         for sec in ("controller", "safety"):
             tab = data.get(sec)
@@ -244,4 +244,7 @@ def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:
                 data[sec] = {**tab, "dt_s": 1.0 / rate}
     cfg = config_from_dict(RuntimeConfig, data, source=p)
     object.__setattr__(cfg, "source", str(p))
+    model = cfg.reference.model
+    if model is not None and not Path(model).is_file():
+        raise InputError(f"no such model file {model!r}", source=p, key="reference.model")
     return cfg

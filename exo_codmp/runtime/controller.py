@@ -275,10 +275,19 @@ class ExoController:
         model = LegModel.from_config(config.model)
         safe = SafeController(model, config.controller, config.safety)
         if generator is None:
-            generator = build_reference_generator(
-                find_reference_generator(config.reference.generator,
-                                         allow_import_path=config.reference.allow_import_path),
-                config.reference.generator_options())
+            try:
+                generator = build_reference_generator(
+                    find_reference_generator(
+                        config.reference.generator,
+                        allow_import_path=config.reference.allow_import_path),
+                    config.reference.generator_options())
+            except InputError as err:
+                if err.source is not None or config.source is None:
+                    raise
+                # the generator's own complaint: name the config file and its [reference] keys
+                key = err.key if err.key and err.key.startswith("reference.") else (
+                    f"reference.options.{err.key}" if err.key else "reference.options")
+                raise InputError(err.message, source=config.source, key=key) from err
         if bus is None:
             bus = open_bus(**config.bus.kwargs())
         node = CanNode(bus, owns_bus=owns, send_errors="count", listeners=listeners)
