@@ -48,6 +48,10 @@ FORCE_FILTER_ORDER = 2
 FloatArray = NDArray[np.float64]
 
 
+#: ``fs_hz`` may be at most this many times the file's own mean rate.
+MAX_UPSAMPLING = 10
+
+
 def process_raw(
     raw: RawTrial,
     file: str,
@@ -87,6 +91,12 @@ def process_raw(
     fs = estimate_sample_rate(t) if fs_hz is None else float(fs_hz)
     if not (np.isfinite(fs) and fs > 0):
         raise InputError(f"sample rate must be positive, got {fs_hz!r}", key="fs_hz")
+    own = estimate_sample_rate(t)
+    if fs_hz is not None and fs > MAX_UPSAMPLING * own:
+        # the grid would hold more than MAX_UPSAMPLING samples per recorded one: no
+        # information gained, and memory without bound (fs = 1e9 asked for 33 GiB)
+        raise InputError(f"sample rate {fs:g} Hz is more than {MAX_UPSAMPLING} times the "
+                         f"file's own rate {own:.6g} Hz", source=source, key="fs_hz")
     tu, _ = resample_uniform(t, t, fs)
 
     def uniform(x: FloatArray) -> FloatArray:
