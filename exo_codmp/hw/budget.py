@@ -10,6 +10,7 @@ frame is therefore 111 bits nominal and 135 bits worst case.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -103,8 +104,8 @@ def bus_budget(
     for entry in actuators:
         prof, rate = entry[0], float(entry[1])
         mid = int(entry[2]) if len(entry) > 2 else prof.default_motor_id  # type: ignore[misc]
-        if not rate > 0:
-            raise InputError(f"must be > 0, got {rate}", key="rate")
+        if not (math.isfinite(rate) and rate > 0):
+            raise InputError(f"must be a finite number > 0, got {rate}", key="rate")
         n, w = frame_bits(8, extended=prof.command_extended)
         rows.append(BudgetRow(f"{prof.name} command", command_id(prof, mid),
                               prof.command_extended, 8, rate, n, w, bitrate))
@@ -112,8 +113,8 @@ def bus_budget(
         rows.append(BudgetRow(f"{prof.name} reply", reply_id(prof, mid), prof.reply_extended,
                               prof.reply_dlc, rate, n, w, bitrate))
     for sprof, srate in sensors:
-        if not srate > 0:
-            raise InputError(f"must be > 0, got {srate}", key="rate")
+        if not (math.isfinite(srate) and srate > 0):
+            raise InputError(f"must be a finite number > 0, got {srate}", key="rate")
         n, w = frame_bits(sprof.dlc, extended=sprof.extended)
         rows.append(BudgetRow(sprof.name, sprof.arbitration_id, sprof.extended, sprof.dlc,
                               float(srate), n, w, bitrate))
