@@ -4,8 +4,7 @@ Every file ``exo_codmp`` (and the bench) reads on a user's behalf -- runtime con
 configs, CAN profiles, model files, scenarios, ``dataset.toml`` and the trial CSVs -- goes
 through these functions, so that bad input is always the package's
 :class:`~exo_codmp.errors.InputError` (or the caller's subclass of it) with a message naming
-the file, and never a foreign exception or a traceback (``docs/formats.md``, "Reading user
-files"). The rules:
+the file, and never a foreign exception or a traceback (``docs/input-files.md``). The rules:
 
 - **Regular files only, bounded size.** A folder, a FIFO or a device is refused; so is a file
   larger than the limit of its kind (:data:`MAX_CONFIG_BYTES` for TOML/JSON configs and model

@@ -48,13 +48,15 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
     """``--check``: report what is on the bus; 0 if the actuator and every sensor answered."""
     out = sys.stdout if out is None else out
     from exo_codmp.runtime.clock import MonotonicClock
+    from exo_codmp.runtime.config import naming_config_key
     from exo_codmp.runtime.controller import ExoController
     from exo_codmp.runtime.reference import find_reference_generator
 
     clock = clock or MonotonicClock()
     # which code the config makes us run, before anything of it runs
-    gen = find_reference_generator(cfg.reference.generator,
-                                   allow_import_path=cfg.reference.allow_import_path)
+    with naming_config_key(cfg, "reference"):
+        gen = find_reference_generator(cfg.reference.generator,
+                                       allow_import_path=cfg.reference.allow_import_path)
     print(f"reference generator: {gen.describe()}", file=out, flush=True)
     ctl = ExoController.from_config(cfg, bus=bus, record=False)
     ok = True

@@ -330,12 +330,10 @@ def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
 def _check_magnitudes(table: CsvTable, source: str) -> None:
     """Refuse a cell beyond :data:`VALUE_LIMITS` / :data:`TIME_LIMIT_S` (NaN is allowed)."""
     for j, name in enumerate(table.names):
-        if name == "time_s":
-            limit = TIME_LIMIT_S
-        else:
-            limit = next((v for suf, v in VALUE_LIMITS.items() if name.endswith(suf)), None)
-            if limit is None:
-                continue
+        limit: float | None = TIME_LIMIT_S if name == "time_s" else next(
+            (v for suf, v in VALUE_LIMITS.items() if name.endswith(suf)), None)
+        if limit is None:
+            continue
         col = table.data[:, j]
         with np.errstate(invalid="ignore"):
             bad = np.flatnonzero(np.abs(col) > limit)

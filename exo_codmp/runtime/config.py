@@ -42,7 +42,9 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -67,6 +69,7 @@ __all__ = [
     "RuntimeConfig",
     "SensorsConfig",
     "load_runtime_config",
+    "naming_config_key",
 ]
 
 
@@ -213,6 +216,34 @@ class RuntimeConfig:
     @property
     def dt_s(self) -> float:
         return 1.0 / self.rate_hz
+
+
+@contextlib.contextmanager
+def naming_config_key(config: RuntimeConfig, key: str) -> Iterator[None]:
+    """Turn an :class:`InputError` that names no file into one naming ``config``'s file and
+    the config key the value came from (a profile name, a bus argument, a generator option).
+
+    ``key`` is the section or key (``"bus"``, ``"actuator.profile"``, ``"reference"``); the
+    error's own key is appended when it is a field of that section (``bus.interface``,
+    ``reference.options.ilc_Q``) and kept when it already is a dotted config key.
+    """
+    try:
+        yield
+    except InputError as err:
+        if err.source is not None or config.source is None:
+            raise
+        k = err.key
+        if k is None or k == key.rsplit(".", 1)[-1]:
+            full = key
+        elif k.startswith(f"{key}."):
+            full = k
+        elif key == "reference":
+            full = f"reference.options.{k}"
+        elif "." in key:
+            full = key
+        else:
+            full = f"{key}.{k}"
+        raise InputError(err.message, source=config.source, key=full) from err
 
 
 def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:

@@ -53,6 +53,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import HardwareError, InputError
+from exo_codmp.runtime.config import naming_config_key
 from exo_codmp.runtime.recorder import SessionRecorder
 from exo_codmp.runtime.reference import Measurements, Reference, ReferenceGenerator
 from exo_codmp.safety import FaultReason
@@ -269,27 +270,26 @@ class ExoController:
         )
 
         owns = bus is None
-        aprof = load_actuator_profile(config.actuator.profile)
-        sprofs = {k: load_sensor_profile(getattr(config.sensors, k)) if getattr(
-            config.sensors, k) else None for k in ("interaction", "foot", "imu")}
-        model = LegModel.from_config(config.model)
+        with naming_config_key(config, "actuator.profile"):
+            aprof = load_actuator_profile(config.actuator.profile)
+        sprofs: dict[str, Any] = {}
+        for k in ("interaction", "foot", "imu"):
+            with naming_config_key(config, f"sensors.{k}"):
+                sprofs[k] = load_sensor_profile(getattr(config.sensors, k)) if getattr(
+                    config.sensors, k) else None
+        with naming_config_key(config, "model"):
+            model = LegModel.from_config(config.model)
         safe = SafeController(model, config.controller, config.safety)
         if generator is None:
-            try:
+            with naming_config_key(config, "reference"):
                 generator = build_reference_generator(
                     find_reference_generator(
                         config.reference.generator,
                         allow_import_path=config.reference.allow_import_path),
                     config.reference.generator_options())
-            except InputError as err:
-                if err.source is not None or config.source is None:
-                    raise
-                # the generator's own complaint: name the config file and its [reference] keys
-                key = err.key if err.key and err.key.startswith("reference.") else (
-                    f"reference.options.{err.key}" if err.key else "reference.options")
-                raise InputError(err.message, source=config.source, key=key) from err
         if bus is None:
-            bus = open_bus(**config.bus.kwargs())
+            with naming_config_key(config, "bus"):
+                bus = open_bus(**config.bus.kwargs())
         node = CanNode(bus, owns_bus=owns, send_errors="count", listeners=listeners)
         actuator = ActuatorDriver(node, aprof, motor_id=config.actuator.motor_id,
                                   reply_timeout_s=config.actuator.reply_timeout_s)

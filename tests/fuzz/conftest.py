@@ -2,7 +2,7 @@
 
 Each fuzz target records, per input, what happened (``valid``, ``input error``); anything else
 fails the test. The totals are printed in pytest's terminal summary ("fuzz counts") and are
-what ``docs/formats.md`` quotes.
+what ``docs/input-files.md`` quotes.
 """
 
 from __future__ import annotations

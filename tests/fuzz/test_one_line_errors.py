@@ -58,6 +58,7 @@ interaction_max_nm = 60.0
 
 
 # ------------------------------------------------------------------ bench arguments
+@pytest.mark.slow  # two real processes (the bench child): ~3 s alone, more on a loaded machine
 def test_bench_on_a_socketcan_channel_that_does_not_exist_is_one_line() -> None:
     # a real process: the bench child's own stderr must stay quiet too
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -119,6 +120,19 @@ def test_a_broken_model_file_is_one_line(tmp_path: Path, text: str | bytes, what
 
 
 # ------------------------------------------------------------------ configs and scenarios
+def test_a_bus_python_can_does_not_know_names_the_config(tmp_path: Path) -> None:
+    p = config(tmp_path)
+    p.write_text(p.read_text().replace('interface = "virtual"', 'interface = "wirtual"'))
+    one_line(["run", "--config", str(p), "--check"], "exo.toml", "key 'bus.interface'",
+             "wirtual")
+
+
+def test_an_unknown_profile_names_the_config(tmp_path: Path) -> None:
+    p = config(tmp_path, extra='[actuator]\nprofile = "ak99"\n')
+    one_line(["run", "--config", str(p), "--check"], "exo.toml", "key 'actuator.profile'",
+             "ak99")
+
+
 @pytest.mark.parametrize(("extra", "key", "what"), [
     ("tau_max_nm = true\n", "safety.tau_max_nm", "finite number"),
     ("tau_max_nm = \"12\"\n", "safety.tau_max_nm", "finite number"),
