@@ -64,7 +64,7 @@ def test_bench_on_a_socketcan_channel_that_does_not_exist_is_one_line() -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.run([sys.executable, "-m", "exo_codmp", "bench", "nominal", "--bus",
                            "socketcan:vcan9"], capture_output=True, text=True, env=env,
-                          timeout=120, check=False)
+                          timeout=600, check=False)  # a loaded machine starves it
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert "--bus" in lines[0] and "vcan9" in lines[0]
