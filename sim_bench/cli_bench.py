@@ -898,8 +898,6 @@ def run(args: argparse.Namespace) -> int:
     from sim_bench.netns import in_private_netns, netns_available, netns_command
 
     sc = _scenario_from_args(args)
-    if args.can_log is not None:
-        check_can_log_name(args.can_log)
     model = Path(args.model) if args.model else None
     if model is not None:
         from exo_codmp.evaluation import load_model
@@ -911,6 +909,8 @@ def run(args: argparse.Namespace) -> int:
                                                         force=args.force)
     log = None if args.can_log is None else claim_output(args.can_log, command="bench",
                                                          kind="file", force=args.force)
+    if args.can_log is not None:
+        check_can_log_name(args.can_log)  # a format python-can writes, before the run
     if rec is not None and log is not None and (
             Path(os.path.realpath(args.can_log)).is_relative_to(os.path.realpath(args.record))):
         raise InputError("the CAN log cannot go inside the --record folder (that folder is "
