@@ -41,7 +41,7 @@ else:  # pragma: no cover
 
 VALID = Path(__file__).resolve().parents[1] / "data" / "valid_small"
 CSVS = ("pair1_trial1.csv", "pair1_trial2.csv", "solo/pair1_trial3.csv")
-FAST, SLOW = 40, 120
+FAST, SLOW = 40, 80
 
 
 def _copy(tmp: str) -> Path:

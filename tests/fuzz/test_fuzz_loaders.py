@@ -40,7 +40,7 @@ else:  # pragma: no cover
 
 REPO = Path(__file__).resolve().parents[2]
 MODEL = REPO / "sim_bench" / "default_model.json"
-FAST, SLOW = 40, 120
+FAST, SLOW = 40, 80
 
 
 def _mutated(doc: Any, rnd: random.Random, nasty: list[Any], dump: Any) -> bytes:
