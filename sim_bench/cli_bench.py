@@ -46,7 +46,7 @@ import numpy as np
 
 from exo_codmp.build_info import compiled_core
 from exo_codmp.cli.exit_codes import ExitCode, finish, session_exit
-from exo_codmp.errors import InputError
+from exo_codmp.errors import ExoCodmpError, InputError
 from exo_codmp.output_contract import FORCE_HELP, OutputClaim, claim_output, output_file
 
 __all__ = ["BenchRun", "bench_exit", "default_model_path", "register", "run", "run_bench"]
@@ -254,7 +254,7 @@ def run_bench(
     with tempfile.TemporaryDirectory(prefix="exo_codmp_bench_") as tmp, \
             contextlib.ExitStack() as log_files:
         if log_claim is not None:
-            listeners.append(can.Logger(str(log_files.enter_context(output_file(log_claim)))))
+            listeners.append(open_can_log(str(log_files.enter_context(output_file(log_claim)))))
         cfg = bench_runtime_config(scenario, model, Path(tmp), channel=ch)
         if bus == "lockstep":
             bench = Bench(scenario, channel=ch, interface=LOCKSTEP_INTERFACE,
@@ -584,7 +584,12 @@ def _bench_process_main(argv: list[str]) -> int:
     sc = sc.with_changes(**ch)
     n = round(sc.duration_s / sc.dt_s)
     truth = _TruthLog(n + 8)
-    with Bench(sc, channel=a.channel, interface=a.interface, lockstep=False) as bench:
+    try:
+        bench_cm = Bench(sc, channel=a.channel, interface=a.interface, lockstep=False)
+    except (ExoCodmpError, OSError) as err:  # the parent prints it as its one error line
+        print(f"error: {err}", flush=True)
+        return 2
+    with bench_cm as bench:
         clock = MonotonicClock()
         print("ready", flush=True)
         line = sys.stdin.readline()  # the controller says when it is ready
@@ -665,7 +670,6 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
                     model_path: Path | None, can_log: str | OutputClaim | None,
                     threaded: bool = False) -> BenchRun:
     """Controller here, bench in a child process, real time over a real transport."""
-    import can
 
     from exo_codmp.hw import open_bus
     from exo_codmp.runtime.clock import MonotonicClock
@@ -685,13 +689,17 @@ def run_two_process(scenario_name: str, scenario: Any, interface: str, channel: 
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert child.stdin is not None and child.stdout is not None
         try:
-            if child.stdout.readline().strip() != "ready":
-                raise InputError("the bench process did not start", key="bus")
+            first = child.stdout.readline().strip()
+            if first.startswith("error: "):
+                raise InputError(f"the bench process could not start: {first[7:]}",
+                                 key="--bus")
+            if first != "ready":
+                raise InputError("the bench process did not start", key="--bus")
             cfg = bench_runtime_config(scenario, model, Path(tmp), interface=interface,
                                        channel=channel)
             bus = open_bus(**cfg.bus.kwargs())
             listeners: list[Any] = [] if log_claim is None else [
-                can.Logger(str(log_files.enter_context(output_file(log_claim))))]
+                open_can_log(str(log_files.enter_context(output_file(log_claim))))]
             ctl = ExoController.from_config(cfg, bus=bus, recovery=RecoveryConfig(
                 auto_reenable=True), listeners=tuple(listeners))
             clock = MonotonicClock()
@@ -807,6 +815,34 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.set_defaults(func=run)
 
 
+def check_can_log_name(path: str) -> None:
+    """Refuse a ``--can-log`` name whose suffix python-can cannot write (before any run)."""
+    from can.io.logger import MESSAGE_WRITERS
+
+    suffixes = [s.lower() for s in Path(path).suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    if not suffixes or suffixes[-1] not in MESSAGE_WRITERS:
+        known = ", ".join(sorted(MESSAGE_WRITERS))
+        raise InputError(f"unknown CAN log format {''.join(Path(path).suffixes) or '(none)'!r}"
+                         f" for {path!r} (python-can writes {known}; add .gz to compress)",
+                         key="--can-log")
+
+
+def open_can_log(path: str) -> Any:
+    """``can.Logger(path)``; a name python-can refuses is the user's mistake (one line)."""
+    import can
+
+    check_can_log_name(path)
+    try:
+        return can.Logger(path)
+    except ValueError as err:
+        raise InputError(f"{err}", key="--can-log") from err
+    except OSError as err:
+        raise InputError(f"cannot write {path!r}: {err.strerror or err}",
+                         key="--can-log") from err
+
+
 def _scenario_from_args(args: argparse.Namespace) -> Any:
     from sim_bench import load_scenario
 
@@ -883,6 +919,8 @@ def run(args: argparse.Namespace) -> int:
                                                         force=args.force)
     log = None if args.can_log is None else claim_output(args.can_log, command="bench",
                                                          kind="file", force=args.force)
+    if args.can_log is not None:
+        check_can_log_name(args.can_log)  # a format python-can writes, before the run
     if rec is not None and log is not None and (
             Path(os.path.realpath(args.can_log)).is_relative_to(os.path.realpath(args.record))):
         raise InputError("the CAN log cannot go inside the --record folder (that folder is "

@@ -23,6 +23,7 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
 
     [reference]
     generator = "codmp"            # entry point of group exo_codmp.reference_generators
+    # allow_import_path = true     # opt-in: also accept generator = "package.module:factory"
     model = "fit-out/model.json"   # relative paths are relative to this file
     pair = 1
     participant = "P1"
@@ -42,7 +43,9 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -57,6 +60,7 @@ from exo_codmp.config import (
     load_toml,
 )
 from exo_codmp.errors import InputError
+from exo_codmp.userfiles import finite_float, is_finite_number
 
 __all__ = [
     "ActuatorConfig",
@@ -66,17 +70,13 @@ __all__ = [
     "RuntimeConfig",
     "SensorsConfig",
     "load_runtime_config",
+    "naming_config_key",
 ]
 
 
 def _num(key: str, v: float, *, lo: float | None = None, hi: float | None = None,
          open_lo: bool = False) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise InputError(f"must be a finite number, got {v!r}", key=key)
-    if lo is not None and (v < lo or (open_lo and v == lo)):
-        raise InputError(f"must be {'>' if open_lo else '>='} {lo}, got {v!r}", key=key)
-    if hi is not None and v > hi:
-        raise InputError(f"must be <= {hi}, got {v!r}", key=key)
+    finite_float(v, key, lo=lo, hi=hi, lo_open=open_lo)
 
 
 @dataclass(frozen=True)
@@ -140,11 +140,18 @@ class ReferenceConfig:
     lever_arm_m: float = 0.15
     interaction_sign: int = 1
     online_regression: bool = False
+    allow_import_path: bool = False
     options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not self.generator:
+        if not isinstance(self.generator, str) or not self.generator:
             raise InputError("must name a generator", key="generator")
+        if ":" in self.generator and self.allow_import_path is not True:
+            raise InputError(
+                f"{self.generator!r} is a code path, not a registered generator name; a config "
+                "names installed plug-ins only (entry points of exo_codmp.reference_generators)"
+                "; set allow_import_path = true in [reference] to load code by path",
+                key="generator")
         _num("lever_arm_m", self.lever_arm_m, lo=0.01, hi=1.0)
         if self.interaction_sign not in (1, -1):
             raise InputError("must be 1 or -1", key="interaction_sign")
@@ -215,6 +222,34 @@ class RuntimeConfig:
         return 1.0 / self.rate_hz
 
 
+@contextlib.contextmanager
+def naming_config_key(config: RuntimeConfig, key: str) -> Iterator[None]:
+    """Turn an :class:`InputError` that names no file into one naming ``config``'s file and
+    the config key the value came from (a profile name, a bus argument, a generator option).
+
+    ``key`` is the section or key (``"bus"``, ``"actuator.profile"``, ``"reference"``); the
+    error's own key is appended when it is a field of that section (``bus.interface``,
+    ``reference.options.ilc_Q``) and kept when it already is a dotted config key.
+    """
+    try:
+        yield
+    except InputError as err:
+        if err.source is not None or config.source is None:
+            raise
+        k = err.key
+        if k is None or k == key.rsplit(".", 1)[-1]:
+            full = key
+        elif k.startswith(f"{key}."):
+            full = k
+        elif key == "reference":
+            full = f"reference.options.{k}"
+        elif "." in key:
+            full = key
+        else:
+            full = f"{key}.{k}"
+        raise InputError(err.message, source=config.source, key=full) from err
+
+
 def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:
     """Load and validate a runtime TOML; relative model paths resolve against its folder.
 
@@ -234,7 +269,7 @@ def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:
     if "source" in data:
         raise InputError("unknown key", source=p, key="source")
     rate = data.get("rate_hz", 1000.0)
-    if isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0:
+    if is_finite_number(rate) and rate > 0:
         # controller.dt_s / safety.dt_s default to the loop period
         for sec in ("controller", "safety"):
             tab = data.get(sec)
@@ -244,4 +279,7 @@ def load_runtime_config(path: str | PathLike[str]) -> RuntimeConfig:
                 data[sec] = {**tab, "dt_s": 1.0 / rate}
     cfg = config_from_dict(RuntimeConfig, data, source=p)
     object.__setattr__(cfg, "source", str(p))
+    model = cfg.reference.model
+    if model is not None and not Path(model).is_file():
+        raise InputError(f"no such model file {model!r}", source=p, key="reference.model")
     return cfg
