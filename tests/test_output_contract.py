@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from exo_codmp.cli import main
+from exo_codmp.cli.exit_codes import ExitCode
 from exo_codmp.output_contract import (
     MANIFEST_NAME,
     OutputRefused,
@@ -79,7 +80,10 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         attempts = 1
     """))
     log = root / "traffic.asc"
-    assert main(["bench", "nominal", "--duration", "0.2", "--can-log", str(log)]) in (0, 1)
+    # 0.2 s is too short for the real-time factor target: a check may fail (exit 5), but the
+    # bench ran and wrote its log
+    rc = main(["bench", "nominal", "--duration", "0.2", "--can-log", str(log)])
+    assert rc in (ExitCode.OK, ExitCode.CHECK_FAILED) and log.is_file()
     return {"root": root, "ds": ds, "rig": rig, "exo": exo, "log": log}
 
 
@@ -242,7 +246,9 @@ def test_rerun_replaces_own_output_and_force_moves_a_users_aside(
 ) -> None:
     kind, argv = COMMANDS[cmd]
     out = tmp_path / _name(cmd)
-    ok = {0, 1} if cmd.startswith(("bench", "run")) else {0}  # bench: checks of a 0.2 s run
+    # bench/run: a 0.2 s run may fail a check (5) or end with a fault (4) but did write
+    ok = ({ExitCode.OK, ExitCode.FAULT_LATCHED, ExitCode.CHECK_FAILED}
+          if cmd.startswith(("bench", "run")) else {ExitCode.OK})
     if cmd == "record --out":
         ok = {rc for rc in range(1, 256) if rc != 2}  # nobody answers: nothing recorded
     rc, err = run_cli(argv(str(out), world), capsys)
