@@ -32,6 +32,34 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="P1 of pair 2 changes cadence by +15%% half-way through trial 2")
     p.add_argument("--force-spike", action="store_true",
                    help="a stumble jerks the cable in pair 1, trial 3, third gait cycle")
+    g = p.add_argument_group(
+        "coupling pathways", "each pathway has a magnitude and a switch; --coupling picks a "
+        "named setting (docs/fitting.md), the flags below override it")
+    g.add_argument("--coupling", default="default",
+                   choices=("default", "informative", "control", "kinematic"),
+                   help="default: the original generator; informative: a taut tie, knees "
+                   "deflected by the force, phases entrained by it; control: the same force "
+                   "channel without entrainment or knee deflection, recorded from an "
+                   "independent walk; kinematic: no entrainment or knee deflection, this "
+                   "walk's own tie force")
+    g.add_argument("--force-source", choices=("tie", "independent"), default=None,
+                   help="tie: the load cell measures this walk's tie; independent: the tie "
+                   "of an independent walk of the same pair (a force with no information)")
+    g.add_argument("--knee-compliance", type=float, default=None, metavar="DEG_PER_N",
+                   help="mean knee deflection per N of sagittal tie force (x U(0.6, 1.4) per "
+                   "person); 0 switches the pathway off")
+    g.add_argument("--no-knee-compliance", action="store_true", help="= --knee-compliance 0")
+    g.add_argument("--entrainment", type=float, default=None, metavar="SCALE",
+                   help="scale of the force-driven phase and cadence adaptation (1 = default "
+                   "gains); 0 switches entrainment off")
+    g.add_argument("--no-entrainment", action="store_true", help="= --entrainment 0")
+    g.add_argument("--rest-length", type=float, default=None, metavar="M",
+                   help="tie rest length across the 0.25 m gap (default 0.25; shorter = taut)")
+    g.add_argument("--stride-cv", type=float, default=None, metavar="FRACTION",
+                   help="stride-to-stride cadence variability (default 0.015); 0: off")
+    g.add_argument("--cadence-drift", type=float, default=None, metavar="FRACTION",
+                   help="partner-dependent drift of the preferred cadence over a trial "
+                   "(each walker U(-1, 1) x FRACTION; default 0: off)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (per trial RMS sagittal force) on stdout")
     p.set_defaults(func=run)
@@ -39,11 +67,19 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sim_bench.synth import SynthConfig, write_synth
+    from sim_bench.synth.generate import COUPLING_PRESETS
 
+    kw = dict(COUPLING_PRESETS[args.coupling])
+    over = {"knee_compliance_deg_per_n": 0.0 if args.no_knee_compliance else args.knee_compliance,
+            "entrainment": 0.0 if args.no_entrainment else args.entrainment,
+            "rest_length_m": args.rest_length, "stride_cv": args.stride_cv,
+            "cadence_drift": args.cadence_drift, "force_source": args.force_source}
+    kw.update({k: v for k, v in over.items() if v is not None})
     try:
         cfg = SynthConfig(pairs=args.pairs, trials=args.trials, seed=args.seed,
                           fs_hz=args.fs_hz, duration_s=args.duration_s,
-                          cadence_change=args.cadence_change, force_spike=args.force_spike)
+                          cadence_change=args.cadence_change, force_spike=args.force_spike,
+                          **kw)
     except ValueError as err:
         raise InputError(str(err), key="synth") from err
     from pathlib import Path

@@ -24,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--cycles", type=int, default=5,
                    help="predicted cycles scored per participant (default 5, as the paper)")
     p.add_argument("--method", choices=("paper", "improved"), default="paper",
-                   help="the paper's formulation exactly, or the improved variant")
+                   help="paper: Eqs. 2-17 as printed, with the interpretation choices of "
+                   "docs/formulation.md where the paper is silent; improved: the measured "
+                   "variant with the learned, gated force coupling")
     p.add_argument("--baseline", choices=("lwr", "global"), default=None,
                    help="regression of the baseline DMP (default: lwr for paper, global for "
                    "improved)")
@@ -60,13 +62,15 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         sys.stdout.write(json.dumps(result.to_json()) + "\n")
         return 0
-    print(f"{'pair':>4} {'trial':>5}  {'P1 Co-DMP':>9} {'P1 base':>8}  "
-          f"{'P2 Co-DMP':>9} {'P2 base':>8}   (RMSE, deg, {args.method})")
+    print(f"{'pair':>4} {'trial':>5}  {'P1 Co-DMP':>9} {'P1 unc':>7} {'P1 base':>8}  "
+          f"{'P2 Co-DMP':>9} {'P2 unc':>7} {'P2 base':>8}   (RMSE, deg, {args.method}; "
+          "unc = the same learner without the force)")
     for t in result.trials:
         r = {row.role: row for row in t.rows}
         print(f"{t.pair:>4} {t.trial:>5}  {r['P1'].rmse_codmp_deg:9.3f} "
+              f"{r['P1'].rmse_uncoupled_deg:7.3f} "
               f"{r['P1'].rmse_baseline_deg:8.3f}  {r['P2'].rmse_codmp_deg:9.3f} "
-              f"{r['P2'].rmse_baseline_deg:8.3f}")
+              f"{r['P2'].rmse_uncoupled_deg:7.3f} {r['P2'].rmse_baseline_deg:8.3f}")
     wins = sum(row.rmse_codmp_deg < row.rmse_baseline_deg for row in result.rows)
     print(f"Co-DMP beats the baseline in {wins} of {len(result.rows)} cells; wrote {args.out}")
     return 0

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from exo_codmp.dmp._validate import DMPInputError, as_finite_1d, check_uniform
+from exo_codmp.dmp.force_coupling import LearnedCoupling, learned_coupling
 from exo_codmp.dmp.ilc import PhaseILC, bin_interp, fill_bins, phase_bin
 from exo_codmp.dmp.periodic import TWO_PI, PeriodicDMP, discretize
 from exo_codmp.dmp.rls import FullRLS, PerBasisRLS
@@ -63,6 +64,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "phase_mode": ("free", "heel_strike"),
     "tau_mode": ("first", "previous", "average"),
     "rls_phase": ("online", "retrospective"),
+    "force_model": ("ilc", "learned"),
 }
 
 
@@ -113,6 +115,13 @@ class LearnerConfig:
         Bound of |F_c| (ILC feedforward); None: unbounded.
     c_bound : float or None
         Bound of |C12|; None: unbounded.
+    rls_psi_min : float
+        Wind-up protection of the per-basis RLS: a kernel with psi_i below this is frozen for
+        the sample (P_i, w_i untouched). Paper: 0 (Eq. 9 as printed: every kernel forgets on
+        every sample). ``improved`` keeps 1e-6 available (it runs the full RLS).
+    rls_p_max : float or None
+        Bound of P (per-basis: clip of every P_i; full: largest diagonal entry). None: no bound
+        (the paper).
     coupled_target : bool
         False (paper): the RLS target is Eq. 7 of the measured y, so the weights also learn
         the part of the gait the coupling already explains. True: the target of the coupled
@@ -147,6 +156,15 @@ class LearnerConfig:
     ff_bound: float | None = None
     c_bound: float | None = None
     coupled_target: bool = False
+    # --- issue 15 (coupling that matters): all new fields are declared in this one block ---
+    rls_psi_min: float = 0.0
+    rls_p_max: float | None = None
+    force_model: str = "ilc"
+    force_ridge: float = 1.0
+    force_memory_cycles: float = 4.0
+    force_gate: bool = True
+    force_phase_coupling: bool = True
+    force_lags_s: tuple[float, ...] = (0.03, 0.1, 0.3)
 
     def __post_init__(self) -> None:
         for name, choices in _CHOICES.items():
@@ -165,7 +183,18 @@ class LearnerConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise DMPInputError(f"must be an integer >= 1, got {v!r}", key=name)
-        for name in ("phase_hold", "spike_rejection", "coupled_target"):
+        _num(self.rls_psi_min, "rls_psi_min", lo=0.0)
+        for name in ("rls_p_max", "force_ridge", "force_memory_cycles"):
+            if getattr(self, name) is not None:
+                _num(getattr(self, name), name, lo=0.0, strict=True)
+        lags = self.force_lags_s
+        if (not isinstance(lags, tuple) or not lags
+                or any(isinstance(v, bool) or not isinstance(v, (int, float))
+                       or not math.isfinite(v) or v <= 0 for v in lags)):
+            raise DMPInputError("must be a non-empty list of time constants > 0 [s]",
+                                key="force_lags_s")
+        for name in ("phase_hold", "spike_rejection", "coupled_target", "force_gate",
+                     "force_phase_coupling"):
             if not isinstance(getattr(self, name), bool):
                 raise DMPInputError("must be true or false", key=name)
 
@@ -178,8 +207,10 @@ class LearnerConfig:
     @classmethod
     def improved(cls, **overrides: Any) -> LearnerConfig:
         """Measured improvements: global fit, full RLS (continued from the batch fit), phase
-        re-anchored at heel strikes with tau from the mean of the last 3 cycles, spike
-        rejection and the coupling-consistent RLS target (docs/formulation.md)."""
+        re-anchored at heel strikes with tau from the mean of the last 3 cycles, and the
+        learned, gated force coupling (``force_model="learned"``,
+        :mod:`exo_codmp.dmp.force_coupling`) instead of the fixed-gain ILC of Eqs. 15-17;
+        the force is not spike-filtered (the filter strips the pulse-like tie force)."""
         base = cls(
             variant="improved",
             regression="global",
@@ -189,8 +220,11 @@ class LearnerConfig:
             phase_mode="heel_strike",
             tau_mode="average",
             phase_hold=True,
-            spike_rejection=True,
+            spike_rejection=False,
             coupled_target=True,
+            rls_psi_min=1e-6,
+            rls_p_max=1e6,
+            force_model="learned",
         )
         return replace(base, **overrides)
 
@@ -202,6 +236,8 @@ class LearnerConfig:
             if k not in known:
                 raise DMPInputError("unknown key", source=source, key=str(k))
         kw = dict(d)
+        if isinstance(kw.get("force_lags_s"), list):
+            kw["force_lags_s"] = tuple(kw["force_lags_s"])
         variant = kw.get("variant", "paper")
         try:
             if variant == "improved":
@@ -303,6 +339,8 @@ class PreparedTrial:
     j1: NDArray[np.intp]
     a: FloatArray
     config: LearnerConfig
+    ys: tuple[FloatArray, FloatArray] | None = None
+    cycles: tuple[list[tuple[int, int]], list[tuple[int, int]]] | None = None
 
 
 def causal_hampel(x: FloatArray, window: int, k: float, floor: float) -> FloatArray:
@@ -450,6 +488,8 @@ def _prepare_participant(y: FloatArray, cycles: list[tuple[int, int]], dt: float
     s0, e0 = cycles[0]
     rls: PerBasisRLS | FullRLS
     mem = cfg.memory_cycles
+    # rls_p_max None: no bound (Eq. 9 as printed); the largest finite float never binds
+    p_max = sys.float_info.max if cfg.rls_p_max is None else cfg.rls_p_max
     if cfg.rls == "per_basis":
         if cfg.rls_init == "continue":
             ph0 = TWO_PI * np.arange(e0 - s0) / (e0 - s0)
@@ -457,17 +497,18 @@ def _prepare_participant(y: FloatArray, cycles: list[tuple[int, int]], dt: float
         else:
             p0 = 1.0
         rls = PerBasisRLS(dmp.centers, dmp.h, r, weights=dmp.weights, p0=p0,
-                          memory_cycles=mem)
+                          memory_cycles=mem, psi_min=cfg.rls_psi_min, p_max=p_max)
     else:
         if cfg.rls_init == "continue":
             ph0 = TWO_PI * np.arange(e0 - s0) / (e0 - s0)
             psi = dmp.basis(ph0)
             phi = r * psi / psi.sum(axis=1, keepdims=True)
             pm = np.linalg.inv(phi.T @ phi + 1e-9 * np.eye(dmp.n_basis))
-            rls = FullRLS(dmp.centers, dmp.h, r, weights=dmp.weights, P=pm, memory_cycles=mem)
+            rls = FullRLS(dmp.centers, dmp.h, r, weights=dmp.weights, P=pm, memory_cycles=mem,
+                          p_max=p_max)
         else:
             rls = FullRLS(dmp.centers, dmp.h, r, weights=dmp.weights, p0=1e3,
-                          memory_cycles=mem)
+                          memory_cycles=mem, p_max=p_max)
     # midpoint phases of the steps n-1 -> n
     mid = np.full(n, np.nan)
     dph = np.mod(phase[n0 + 1:] - phase[n0:-1], TWO_PI)
@@ -552,6 +593,7 @@ class CoDMPLearner:
             raise DMPInputError("must be a LearnerConfig", key="config")
         self.config = config if config is not None else LearnerConfig.paper()
         self._last_dw: list[FloatArray | None] = []
+        self._last_uncoupled: list[FloatArray] | None = None
 
     def prepare(
         self,
@@ -623,7 +665,8 @@ class CoDMPLearner:
             read_phase[1:] = ph1[:-1]
         j0, j1, a = bin_interp(read_phase, nb)
         err_arr = np.array(errors) if errors else np.zeros((0, nb))
-        return PreparedTrial(n, dt, (p1, p2), has_force, e, versions, err_arr, j0, j1, a, cfg)
+        return PreparedTrial(n, dt, (p1, p2), has_force, e, versions, err_arr, j0, j1, a, cfg,
+                             ys=(ys[0], ys[1]), cycles=(c1, c2))
 
     def coupling(self, prep: PreparedTrial, Q: Any, L: Any, c: Any,
                  ) -> tuple[FloatArray, FloatArray]:
@@ -665,9 +708,55 @@ class CoDMPLearner:
         """Coupled outputs of both participants for a grid: two arrays (n_grid, N)."""
         return self._integrate(prep, Q, L, c)[:2]
 
+    def learned(self, prep: PreparedTrial, *, with_force: bool = True,
+                ) -> list[LearnedCoupling | None]:
+        """The learned, gated coupling of each participant (``force_model="learned"``,
+        :mod:`exo_codmp.dmp.force_coupling`); None for a participant without output.
+        ``with_force=False``: the same regression without the force features (the ablation)."""
+        cfg = prep.config
+        out: list[LearnedCoupling | None] = []
+        if prep.ys is None or prep.cycles is None:
+            return [None, None]
+        force = -prep.e if (prep.has_force and with_force) else None
+        for part, y, cyc in zip(prep.parts, prep.ys, prep.cycles, strict=True):
+            if part.n0 < 0:
+                out.append(None)
+                continue
+            out.append(learned_coupling(
+                y, part.y_dmp, force, part.phase, cyc, part.out_mask, prep.dt,
+                ridge=cfg.force_ridge, memory_cycles=cfg.force_memory_cycles,
+                lags_s=cfg.force_lags_s, phase_coupling=cfg.force_phase_coupling,
+                gate=cfg.force_gate))
+        return out
+
+    def _integrate_learned(self, prep: PreparedTrial, ng: int,
+                           ) -> tuple[FloatArray, FloatArray, FloatArray,
+                                      list[tuple[float, float]]]:
+        lc = self.learned(prep)
+        lc0 = self.learned(prep, with_force=False) if prep.has_force else lc
+        outs: list[FloatArray] = []
+        ends: list[tuple[float, float]] = []
+        unc: list[FloatArray] = []
+        for part, res, res0 in zip(prep.parts, lc, lc0, strict=True):
+            unc.append(part.y_dmp if res0 is None else part.y_dmp + res0.coupling)
+            out = np.full((ng, prep.n), np.nan)
+            if part.n0 >= 0:
+                y = part.y_dmp if res is None else part.y_dmp + res.coupling
+                out[:] = y[None, :]
+                out[:, ~part.out_mask] = np.nan
+                ends.append((float(y[prep.n - 1]), float(part.z_dmp_end)))
+            else:
+                ends.append((math.nan, math.nan))
+            outs.append(out)
+        self._last_dw = [None, None]
+        self._last_uncoupled = unc
+        return outs[0], outs[1], np.zeros((ng, prep.config.n_bins)), ends
+
     def _integrate(self, prep: PreparedTrial, Q: Any, L: Any, c: Any,
                    ) -> tuple[FloatArray, FloatArray, FloatArray, list[tuple[float, float]]]:
         cfg = prep.config
+        if cfg.force_model == "learned":
+            return self._integrate_learned(prep, _grid(Q, L, c)[0].size)
         C, ff = self.coupling(prep, Q, L, c)
         ng, n = C.shape
         dt = prep.dt
@@ -753,8 +842,9 @@ class CoDMPLearner:
                  Q: Any, L: Any, c: Any) -> CoDMPPrediction:
         """:meth:`prepare` then :meth:`integrate` for a grid (arrays (n_grid,))."""
         prep = self.prepare(t_s, y1, y2, force, cycles1, cycles2)
+        self._last_uncoupled = None
         y1h, y2h = self.integrate(prep, Q, L, c)
-        return self._result(prep, y1h, y2h, None)
+        return self._result(prep, y1h, y2h, None, self._last_uncoupled)
 
     def run(self, t_s: Any, y1: Any, y2: Any, force: Any,
             cycles1: Sequence[tuple[int, int]], cycles2: Sequence[tuple[int, int]],
@@ -762,13 +852,14 @@ class CoDMPLearner:
         """Run Algorithm 1 on one trial with the config's (Q, L, c); outputs (N,)."""
         cfg = self.config
         prep = self.prepare(t_s, y1, y2, force, cycles1, cycles2)
+        self._last_uncoupled = None
         y1h, y2h, ff, ends = self._integrate(prep, cfg.Q, cfg.L, cfg.c)
         ilc = None
         if prep.has_force:
             ilc = PhaseILC(cfg.n_bins, cfg.Q, cfg.L, cfg.c, bound=cfg.ff_bound)
             ilc.feedforward = ff[0].copy()
             ilc.cycles = int(prep.errors.shape[0])
-        res = self._result(prep, y1h[0], y2h[0], ilc)
+        res = self._result(prep, y1h[0], y2h[0], ilc, self._last_uncoupled)
         for dmp, (ye, ze), dw in zip((res.dmp1, res.dmp2), ends, self._last_dw, strict=True):
             if dmp is not None and math.isfinite(ye):
                 dmp.y, dmp.z = ye, ze
@@ -778,10 +869,12 @@ class CoDMPLearner:
 
     @staticmethod
     def _result(prep: PreparedTrial, y1h: FloatArray, y2h: FloatArray,
-                ilc: PhaseILC | None) -> CoDMPPrediction:
+                ilc: PhaseILC | None, uncoupled: list[FloatArray] | None = None,
+                ) -> CoDMPPrediction:
         p1, p2 = prep.parts
-        d1 = np.where(p1.out_mask, p1.y_dmp, np.nan)
-        d2 = np.where(p2.out_mask, p2.y_dmp, np.nan)
+        u1, u2 = (p1.y_dmp, p2.y_dmp) if uncoupled is None else uncoupled
+        d1 = np.where(p1.out_mask, u1, np.nan)
+        d2 = np.where(p2.out_mask, u2, np.nan)
         return CoDMPPrediction(y1h, y2h, d1, d2, p1.dmp, p2.dmp, ilc)
 
 

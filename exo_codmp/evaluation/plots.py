@@ -23,7 +23,8 @@ def _plt() -> Any:
 
 
 def plot_trial(t: TrialEvaluation, path: Path, *, method: str = "paper") -> None:
-    """Force and, per participant, measured knee vs Co-DMP vs baseline (paper Figs. 4, 6).
+    """Force and, per participant, measured knee vs Co-DMP vs the same learner without the
+    force (uncoupled) vs baseline (paper Figs. 4, 6).
 
     The scored cycles are shaded.
     """
@@ -40,6 +41,8 @@ def plot_trial(t: TrialEvaluation, path: Path, *, method: str = "paper") -> None
         ax.plot(t.t_s, t.knee_deg[role], color="k", lw=1.2, label="measured")
         ax.plot(t.t_s, t.codmp_deg[role], color="tab:red", lw=1.0,
                 label=f"Co-DMP ({row.rmse_codmp_deg:.2f} deg)")
+        ax.plot(t.t_s, t.uncoupled_deg[role], color="tab:green", lw=0.9, ls=":",
+                label=f"uncoupled ({row.rmse_uncoupled_deg:.2f} deg)")
         ax.plot(t.t_s, t.baseline_deg[role], color="tab:blue", lw=1.0, ls="--",
                 label=f"baseline ({row.rmse_baseline_deg:.2f} deg)")
         ax.set_ylabel(f"{role} ({row.participant}) knee (deg)")

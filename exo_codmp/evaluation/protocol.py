@@ -142,10 +142,13 @@ class ResultRow:
     rmse_codmp_deg: float
     rmse_baseline_deg: float
     cycles_used: int
+    #: the same learner with the force removed (zero coupling): the ablation
+    rmse_uncoupled_deg: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         return {"pair": self.pair, "trial": self.trial, "participant": self.participant,
                 "role": self.role, "rmse_codmp_deg": float(self.rmse_codmp_deg),
+                "rmse_uncoupled_deg": float(self.rmse_uncoupled_deg),
                 "rmse_baseline_deg": float(self.rmse_baseline_deg),
                 "cycles_used": int(self.cycles_used)}
 
@@ -162,6 +165,7 @@ class TrialEvaluation:
     force_n: F64 | None                  #: the force the Co-DMP saw (causal), N
     codmp_deg: dict[str, F64]
     baseline_deg: dict[str, F64]
+    uncoupled_deg: dict[str, F64]
     cycles: dict[str, list[tuple[int, int]]]
     scored: dict[str, list[tuple[int, int]]]
     rows: list[ResultRow]
@@ -299,6 +303,8 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
     cyc = {"P1": inputs.cycles1, "P2": inputs.cycles2}
     codmp = {"P1": np.asarray(pred.y1_hat, dtype=np.float64),
              "P2": np.asarray(pred.y2_hat, dtype=np.float64)}
+    uncoupled = {"P1": np.asarray(pred.y1_dmp, dtype=np.float64),
+                 "P2": np.asarray(pred.y2_dmp, dtype=np.float64)}
     bm = baseline_method(config)
     base = {r: np.asarray(baseline_predict(inputs.t_s, knee[r], cyc[r], method=bm,
                                            n_basis=lc.n_basis, alpha=lc.alpha, beta=lc.beta),
@@ -309,12 +315,14 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
     for i, role in enumerate(ROLES):
         sc = scored_cycles(cyc[role], config.cycles)
         scored[role] = sc
-        both = np.isfinite(codmp[role]) & np.isfinite(base[role])
+        both = (np.isfinite(codmp[role]) & np.isfinite(base[role])
+                & np.isfinite(uncoupled[role]))
         rows.append(ResultRow(
             pair=inputs.pair, trial=inputs.trial, participant=inputs.ids[i], role=role,
             rmse_codmp_deg=float(rmse_over_cycles(knee[role], codmp[role], sc, both)),
             rmse_baseline_deg=float(rmse_over_cycles(knee[role], base[role], sc, both)),
             cycles_used=len(sc),
+            rmse_uncoupled_deg=float(rmse_over_cycles(knee[role], uncoupled[role], sc, both)),
         ))
     if pred.dmp1 is None or pred.dmp2 is None:  # pragma: no cover - validated: >= 2 cycles
         raise InputError("a participant has no complete first cycle", source=inputs.file)
@@ -322,7 +330,8 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
             if inputs.force is not None else np.zeros(0))
     return TrialEvaluation(
         pair=inputs.pair, trial=inputs.trial, file=inputs.file, t_s=inputs.t_s, knee_deg=knee,
-        force_n=inputs.force, codmp_deg=codmp, baseline_deg=base, cycles=cyc, scored=scored,
+        force_n=inputs.force, codmp_deg=codmp, baseline_deg=base, uncoupled_deg=uncoupled,
+        cycles=cyc, scored=scored,
         rows=rows, dmp={"P1": pred.dmp1, "P2": pred.dmp2}, ilc=pred.ilc,
         force_rms_per_cycle_n=frms, warnings=list(inputs.warnings),
     )

@@ -129,6 +129,7 @@ def simulate_trial(
     damping_n_s_m: float = 30.0,
     tau_omega_s: float = 6.0,
     cadence_noise: float = 0.015,
+    cadence_drift: tuple[float, float] = (0.0, 0.0),
     internal_hz: float = 1000.0,
 ) -> TrialSim:
     """Simulate one trial and its sensors; deterministic for the state of ``rng``.
@@ -142,6 +143,8 @@ def simulate_trial(
         +/- 5 % of a period (strictly increasing), as on the paper's Raspberry Pi.
     rng:
         The only source of randomness.
+    cadence_drift:
+        Per walker, the preferred cadence drifts linearly by this fraction per second.
     """
     if not (duration_s > 0.0 and fs_hz > 0.0 and internal_hz >= fs_hz):
         raise ValueError("need duration_s > 0 and 0 < fs_hz <= internal_hz")
@@ -217,6 +220,9 @@ def simulate_trial(
         for i, g in ((0, gam1), (1, gam2)):
             p[i] += dt * (o[i] * (1.0 + om_noise[i][j]) + kap[i] * g)
             o[i] += dt * (eta[i] * g - (o[i] - pref[i]) / tau_omega_s)
+            if cadence_drift[i] != 0.0:
+                o[i] += dt * pref[i] * cadence_drift[i]
+                pref[i] *= 1.0 + dt * cadence_drift[i]
         if j + 1 < n_int:
             delta[0, j + 1] = delta[0, j] + dt / tau_knee * (-delta[0, j] - gam[0] * fn)
             delta[1, j + 1] = delta[1, j] + dt / tau_knee * (-delta[1, j] + gam[1] * fn)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ import numpy as np
 from sim_bench.synth.dyad import TrialEvents, TrialSim, WalkerParams, simulate_trial
 
 __all__ = [
+    "COUPLING_PRESETS",
     "GROUND_TRUTH_FILE",
     "GROUND_TRUTH_VERSION",
     "TABLE_I",
@@ -75,8 +76,32 @@ class SynthConfig:
     cadence_change: bool = False
     force_spike: bool = False
     name: str = "synthetic three-legged walking"
+    #: Pathways of the coupling (issue 15), each with a magnitude and a switch; the defaults
+    #: reproduce the original generator bit for bit. See :data:`COUPLING_PRESETS`.
+    knee_compliance_deg_per_n: float | None = None  #: None: per person U(0.05, 0.12); 0: off
+    entrainment: float = 1.0          #: scale of the phase/cadence coupling gains; 0: off
+    rest_length_m: float = 0.25       #: cable rest length (the gap is 0.25 m; shorter: taut)
+    stride_cv: float = 0.015          #: stride-to-stride cadence variability (OU, fraction)
+    cadence_drift: float = 0.0        #: partner-dependent drift of the preferred cadence,
+    #: each walker drifts linearly by U(-1, 1) * cadence_drift (fraction) over a trial
+    force_source: str = "tie"         #: "tie": the load cell measures this walk's tie;
+    #: "independent": it records the tie of an independent walk of the same pair (same
+    #: magnitude and spectrum, no information about this walk: the control)
 
     def __post_init__(self) -> None:
+        if self.knee_compliance_deg_per_n is not None and not (
+                0.0 <= self.knee_compliance_deg_per_n <= 2.0):
+            raise ValueError("knee_compliance_deg_per_n must be in [0, 2] deg/N")
+        if not 0.0 <= self.entrainment <= 20.0:
+            raise ValueError("entrainment must be in [0, 20]")
+        if not 0.05 <= self.rest_length_m <= 0.5:
+            raise ValueError("rest_length_m must be in [0.05, 0.5] m")
+        if not 0.0 <= self.stride_cv <= 0.1:
+            raise ValueError("stride_cv must be in [0, 0.1]")
+        if not 0.0 <= self.cadence_drift <= 0.2:
+            raise ValueError("cadence_drift must be in [0, 0.2]")
+        if self.force_source not in ("tie", "independent"):
+            raise ValueError("force_source must be tie or independent")
         if not (isinstance(self.pairs, int) and 1 <= self.pairs <= 9):
             raise ValueError("pairs must be an integer in 1..9")
         if not (isinstance(self.trials, int) and 1 <= self.trials <= 20):
@@ -87,6 +112,27 @@ class SynthConfig:
             raise ValueError("fs_hz must be in [20, 1000]")
         if not (4.0 <= self.duration_s <= 600.0):
             raise ValueError("duration_s must be in [4, 600] s")
+
+
+#: Named settings of the coupling pathways (``exo-codmp synth --coupling NAME``).
+#: ``informative``: a taut tie (rest length 0.20 m across a 0.25 m gap: tens to hundreds of N),
+#: knees deflected by 0.25 deg/N (times a personal factor U(0.6, 1.4)), phases entrained 3x the
+#: default, 3 % stride variability, 3 % partner-dependent cadence drift. ``control``: the same
+#: force channel and gait variability, but no entrainment, no knee deflection, and the load
+#: cell records the tie of an independent walk of the same pair: the force is large and says
+#: nothing about the knee. ``kinematic``: no entrainment and no knee deflection, but the force
+#: is this walk's tie: through the tie's geometry it still reports where each ankle is, i.e.
+#: each partner's phase (what a coupling can use even without entrainment).
+COUPLING_PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "informative": {"knee_compliance_deg_per_n": 0.25, "entrainment": 1.0,
+                    "rest_length_m": 0.20, "stride_cv": 0.03, "cadence_drift": 0.03},
+    "control": {"knee_compliance_deg_per_n": 0.0, "entrainment": 0.0,
+                "rest_length_m": 0.20, "stride_cv": 0.03, "cadence_drift": 0.03,
+                "force_source": "independent"},
+    "kinematic": {"knee_compliance_deg_per_n": 0.0, "entrainment": 0.0,
+                  "rest_length_m": 0.20, "stride_cv": 0.03, "cadence_drift": 0.03},
+}
 
 
 @dataclass
@@ -138,11 +184,15 @@ def _people(cfg: SynthConfig, rng: np.random.Generator) -> list[_Person]:
     return out
 
 
-def _walker(p: _Person, omega: float, kappa: float, phase0: float) -> WalkerParams:
+def _walker(p: _Person, omega: float, kappa: float, phase0: float, cfg: SynthConfig,
+            factor: float) -> WalkerParams:
+    gamma = (p.gamma if cfg.knee_compliance_deg_per_n is None
+             else cfg.knee_compliance_deg_per_n * factor)
     return WalkerParams(
         mass_kg=p.mass_kg, omega_rad_s=omega, half_excursion_m=0.19 * p.height_cm / 100.0,
-        knee_offset_deg=p.knee_offset, knee_range_deg=p.knee_range, kappa=kappa,
-        eta=0.5 * kappa, gamma_deg_per_n=p.gamma, phase0_rad=phase0,
+        knee_offset_deg=p.knee_offset, knee_range_deg=p.knee_range,
+        kappa=kappa * cfg.entrainment, eta=0.5 * kappa * cfg.entrainment,
+        gamma_deg_per_n=gamma, phase0_rad=phase0,
     )
 
 
@@ -153,7 +203,11 @@ def _r(x: np.ndarray, nd: int) -> list[float]:
 def synthesize(cfg: SynthConfig) -> SynthDataset:
     """Simulate every trial of every pair; deterministic for ``cfg`` (in particular its seed)."""
     rng = np.random.default_rng(cfg.seed)
+    # the pathways' own draws come from a second stream, so the defaults stay bit-identical
+    rng_c = np.random.default_rng([cfg.seed, 15])
     people = _people(cfg, rng)
+    factor = {p.id: float(rng_c.uniform(0.6, 1.4)) for p in people}
+    drift = {p.id: float(rng_c.uniform(-1.0, 1.0)) * cfg.cadence_drift for p in people}
     participants = [
         {"id": p.id, "pair": p.pair, "role": p.role, "tied_leg": p.tied, "sex": p.sex,
          "age": p.age, "height_cm": p.height_cm, "mass_kg": p.mass_kg,
@@ -172,8 +226,10 @@ def synthesize(cfg: SynthConfig) -> SynthDataset:
             grow = 1.0 + 1.0 * (k - 1)
             ph1 = float(rng.uniform(0.0, 2.0 * math.pi))
             ph2 = ph1 - offset1 * shrink
-            w1 = _walker(p1, mean_om + (p1.omega - mean_om) * shrink, p1.kappa * grow, ph1)
-            w2 = _walker(p2, mean_om + (p2.omega - mean_om) * shrink, p2.kappa * grow, ph2)
+            w1 = _walker(p1, mean_om + (p1.omega - mean_om) * shrink, p1.kappa * grow, ph1,
+                         cfg, factor[p1.id])
+            w2 = _walker(p2, mean_om + (p2.omega - mean_om) * shrink, p2.kappa * grow, ph2,
+                         cfg, factor[p2.id])
             ev_kw: dict[str, float] = {}
             if cfg.cadence_change and pair == min(2, cfg.pairs) and k == min(2, cfg.trials):
                 ev_kw["cadence_change_s"] = 0.5 * cfg.duration_s
@@ -185,7 +241,27 @@ def synthesize(cfg: SynthConfig) -> SynthDataset:
             yaw0 = float(np.round(rng.uniform(-20.0, 20.0), 1))
             sim = simulate_trial((w1, w2), duration_s=cfg.duration_s, fs_hz=cfg.fs_hz,
                                  rng=rng, events=events, yaw0_deg=yaw0,
-                                 cadence_noise=0.015 * (0.4 + 0.6 * shrink))
+                                 rest_length_m=cfg.rest_length_m,
+                                 cadence_noise=cfg.stride_cv * (0.4 + 0.6 * shrink),
+                                 cadence_drift=(drift[p1.id] / cfg.duration_s,
+                                                drift[p2.id] / cfg.duration_s))
+            if cfg.force_source == "independent":
+                other = simulate_trial(
+                    (replace(w1, phase0_rad=float(rng_c.uniform(0.0, 2.0 * math.pi))),
+                     replace(w2, phase0_rad=float(rng_c.uniform(0.0, 2.0 * math.pi)))),
+                    duration_s=cfg.duration_s, fs_hz=cfg.fs_hz, rng=rng_c, events=events,
+                    yaw0_deg=yaw0, rest_length_m=cfg.rest_length_m,
+                    cadence_noise=cfg.stride_cv * (0.4 + 0.6 * shrink))
+                n_s = min(other.time_s.size, sim.time_s.size)
+                sim = replace(sim, force_n=np.interp(sim.time_s, other.time_s[:n_s],
+                                                     other.force_n[:n_s]),
+                              yaw_deg=np.interp(sim.time_s, other.time_s[:n_s],
+                                                other.yaw_deg[:n_s]),
+                              force_true_n=np.interp(sim.time_s, other.time_s[:n_s],
+                                                     other.force_true_n[:n_s]),
+                              force_sagittal_true_n=np.interp(
+                                  sim.time_s, other.time_s[:n_s],
+                                  other.force_sagittal_true_n[:n_s]))
             sims[(pair, k)] = sim
             cols: dict[str, np.ndarray] = {
                 "time_s": sim.time_s,
@@ -249,7 +325,13 @@ def write_synth(out: str | os.PathLike[str], cfg: SynthConfig) -> SynthDataset:
     dest = Path(out)
     meta = {"generator": "sim_bench.synth", "seed": cfg.seed, "fs_hz": cfg.fs_hz,
             "duration_s": cfg.duration_s, "cadence_change": cfg.cadence_change,
-            "force_spike": cfg.force_spike, "ground_truth": GROUND_TRUTH_FILE}
+            "force_spike": cfg.force_spike, "ground_truth": GROUND_TRUTH_FILE,
+            "knee_compliance_deg_per_n": ("per person U(0.05, 0.12)"
+                                          if cfg.knee_compliance_deg_per_n is None
+                                          else cfg.knee_compliance_deg_per_n),
+            "entrainment": cfg.entrainment, "rest_length_m": cfg.rest_length_m,
+            "stride_cv": cfg.stride_cv, "cadence_drift": cfg.cadence_drift,
+            "force_source": cfg.force_source}
     # The dataset and its ground truth appear together or not at all.
     with atomic_dir(dest) as tmp:
         write_dataset(tmp, name=cfg.name, participants=ds.participants, trials=trials,

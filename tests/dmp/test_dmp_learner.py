@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -70,7 +71,10 @@ def test_dmp_learner_is_causal(trial, variant: str) -> None:
 
 
 def _reference_paper(trial, Q, L, c, c1, c2):
-    """Algorithm 1, paper variant, written plainly with the public building blocks."""
+    """Algorithm 1, paper variant, assembled plainly from the package's public building blocks.
+
+    A wiring check of the vectorised learner, not an oracle (it reuses PerBasisRLS, step and
+    PhaseILC); the independent oracle is tests/dmp/paper_reference.py."""
     t, force = trial.t_s, trial.force
     dt = float(t[1] - t[0])
     n = t.size
@@ -107,7 +111,8 @@ def _reference_paper(trial, Q, L, c, c1, c2):
         sign = 1.0 if p == 0 else -1.0
         s1 = cy[1][0]
         n0 = s1 - 1
-        rls = PerBasisRLS(d.centers, d.h, weights=d.weights, p0=1.0, memory_cycles=2.0)
+        rls = PerBasisRLS(d.centers, d.h, weights=d.weights, p0=1.0, memory_cycles=2.0,
+                          psi_min=0.0, p_max=sys.float_info.max)  # Eq. 9 as printed
         d.reset(y0=float(y[n0]), z0=float(d.tau * (y[n0] - y[n0 - 1]) / dt),
                 phase=float(np.mod(-dt / d.tau, TWO_PI)))
         out = np.full(n, np.nan)
@@ -141,7 +146,10 @@ def test_dmp_learner_paper_variant_matches_a_plain_reimplementation(trial) -> No
 
 @pytest.mark.parametrize("variant", ["paper", "improved"])
 def test_dmp_learner_grid_equals_single_runs(trial, variant: str) -> None:
-    lr = CoDMPLearner(getattr(LearnerConfig, variant)(c2=0.1))
+    # the (Q, L, c) grid is the ILC coupling's: improved is run with force_model="ilc" here
+    # (its default "learned" coupling does not depend on Q, L, c; checked below)
+    ilc = {"force_model": "ilc"} if variant == "improved" else {}
+    lr = CoDMPLearner(getattr(LearnerConfig, variant)(c2=0.1, **ilc))
     args = (trial.t_s, trial.y1, trial.y2, trial.force, trial.cycles1, trial.cycles2)
     Q = np.array([0.9, 0.0, 1.0])
     L = np.array([0.1, 0.0, 0.05])
@@ -149,7 +157,8 @@ def test_dmp_learner_grid_equals_single_runs(trial, variant: str) -> None:
     grid = lr.run_grid(*args, Q, L, c)
     assert grid.y1_hat.shape == (3, trial.t_s.size) == grid.y2_hat.shape
     for i in (0, 2):
-        single = CoDMPLearner(getattr(LearnerConfig, variant)(c2=0.1, Q=Q[i], L=L[i], c=c[i]))
+        single = CoDMPLearner(getattr(LearnerConfig, variant)(c2=0.1, Q=Q[i], L=L[i], c=c[i],
+                                                              **ilc))
         r = single.run(*args)
         np.testing.assert_allclose(grid.y1_hat[i], r.y1_hat, atol=1e-9, equal_nan=True)
         np.testing.assert_allclose(grid.y2_hat[i], r.y2_hat, atol=1e-9, equal_nan=True)
@@ -160,6 +169,9 @@ def test_dmp_learner_grid_equals_single_runs(trial, variant: str) -> None:
     a, b = lr.integrate(prep, Q[:2], L[:2], c[:2])
     np.testing.assert_allclose(a, grid.y1_hat[:2], rtol=1e-13, equal_nan=True)
     np.testing.assert_allclose(b, grid.y2_hat[:2], rtol=1e-13, equal_nan=True)
+    if variant == "improved":
+        learned = CoDMPLearner(LearnerConfig.improved()).run_grid(*args, Q, L, c)
+        np.testing.assert_array_equal(learned.y1_hat[0], learned.y1_hat[2])
 
 
 def test_dmp_learner_participant_without_enough_cycles(trial) -> None:
@@ -300,8 +312,9 @@ def test_dmp_learner_on_real_walking(moore2015_dir) -> None:
     b = (rmse(baseline_predict(t, y_r, c_r), y_r, c_r),
          rmse(baseline_predict(t, y_l, c_l), y_l, c_l))
     # measured (first 5 predicted cycles, right / left; right over all 25 cycles):
-    # paper 3.99 / 5.21 (all: 14.0, the free-running phase drifts), improved 3.13 / 3.91
+    # paper 3.58 / 4.94 (all: 9.96, the free-running phase drifts; 3.99 / 5.21 / 14.0 with
+    # the former psi < 1e-6 freeze, which is not Eq. 9), improved 3.13 / 3.91
     # (all: 3.63), baseline lwr 4.53 / 5.84 deg
     assert e["improved"][0] < 3.4 and e["improved"][1] < 4.2 and e["improved"][2] < 4.0
-    assert e["paper"][0] < b[0] and e["paper"][1] < b[1] and e["paper"][2] > 10.0
+    assert e["paper"][0] < b[0] and e["paper"][1] < b[1] and e["paper"][2] > 8.0
     assert 4.3 < b[0] < 4.8 and 5.6 < b[1] < 6.1

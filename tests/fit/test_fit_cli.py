@@ -16,7 +16,8 @@ from exo_codmp.evaluation import RMSE_COLUMNS, load_model
 from sim_bench.synth import SynthDataset
 
 ROW_KEYS = {"pair": int, "trial": int, "participant": str, "role": str,
-            "rmse_codmp_deg": float, "rmse_baseline_deg": float, "cycles_used": int}
+            "rmse_codmp_deg": float, "rmse_uncoupled_deg": float, "rmse_baseline_deg": float,
+            "cycles_used": int}
 
 
 def _check_doc(doc: dict, dataset: str, cycles: int, n_rows: int) -> None:
