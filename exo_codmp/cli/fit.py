@@ -34,6 +34,10 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--learner", metavar="TOML", default=None,
                    help="LearnerConfig TOML file (fields of exo_codmp.dmp.LearnerConfig) "
                    "replacing the method's learner; --method then picks the baseline")
+    p.add_argument("--tune", action="store_true",
+                   help="choose the method's gains by leave-one-pair-out cross-validation "
+                   "(paper: Q, L, c; improved: force_ridge, force_memory_cycles), report the "
+                   "held-out score and fit with the gains chosen (docs/fitting.md)")
     p.add_argument("--json", action="store_true",
                    help="print the result rows as one JSON object on stdout (nothing else)")
     p.set_defaults(func=run)
@@ -57,11 +61,23 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvalConfig(cycles=args.cycles, method=args.method, baseline=args.baseline,
                      learner=learner)
     ds = load_dataset(args.dataset)
+    tuned = None
+    if args.tune:
+        from exo_codmp.evaluation.tune import tune
+
+        tuned, cfg = tune(ds, cfg)
     result = evaluate_dataset(ds, cfg, label=str(args.dataset))
     write_evaluation(result, ds, args.out, plots=not args.no_plots)
     if args.json:
-        sys.stdout.write(json.dumps(result.to_json()) + "\n")
+        doc = result.to_json()
+        if tuned is not None:
+            doc["tune"] = tuned.to_json()
+        sys.stdout.write(json.dumps(doc) + "\n")
         return 0
+    if tuned is not None:
+        print(f"tuned (leave-one-pair-out): {tuned.chosen}; held-out mean RMSE "
+              f"{tuned.held_out_rmse_deg:.3f} deg (the method's default gains: "
+              f"{tuned.default_held_out_rmse_deg:.3f} deg)")
     print(f"{'pair':>4} {'trial':>5}  {'P1 Co-DMP':>9} {'P1 unc':>7} {'P1 base':>8}  "
           f"{'P2 Co-DMP':>9} {'P2 unc':>7} {'P2 base':>8}   (RMSE, deg, {args.method}; "
           "unc = the same learner without the force)")

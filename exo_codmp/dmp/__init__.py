@@ -11,8 +11,9 @@ Periodic DMP (``exo_codmp.dmp.periodic``), Eqs. 2-7::
     PeriodicDMP(n_basis=25, alpha=8.0, beta=2.0, *, h=None, centers=None, r=1.0)
         # h: float or (n_basis,) widths, default h_i = n_basis; centers: (n_basis,) in [0, 2 pi),
         # default evenly spaced 2 pi i / n_basis; r: amplitude gain of Eq. 4.
-    .fit(t_s, y, period_s=None, method="lwr") -> PeriodicDMP          # method "lwr" | "global"
-        # t_s (N,) uniform, y (N,) whole cycles; period estimated (autocorrelation) if None.
+    .fit(t_s, y, period_s=None, method="lwr", *, check_whole=True) -> PeriodicDMP
+        # method "lwr" | "global"; t_s (N,) uniform, y (N,) whole cycles (check_whole=False:
+        # any signal); period estimated (autocorrelation) if None.
     .rollout(t_s, *, y0=None, z0=None, phase0=None) -> ndarray (N,)
         # from the demonstration's initial state unless y0/z0/phase0 are given;
         # phase(t) = phase0 + (t - t_s[0]) / tau.
@@ -70,14 +71,20 @@ Algorithm 1 (``exo_codmp.dmp.learner``)::
                   rls_init="paper", memory_cycles=2.0, phase_mode="free", tau_mode="first",
                   tau_cycles=3, rls_phase="online", phase_hold=False, spike_rejection=False,
                   spike_window_s=1.0, spike_k=4.0, spike_floor_n=1.0, ff_bound=None,
-                  c_bound=None, coupled_target=False)          # frozen, validated
-        LearnerConfig.paper(**overrides)      # the paper exactly (the defaults above)
+                  c_bound=None, coupled_target=False, rls_psi_min=0.0, rls_p_max=None,
+                  force_model="ilc", force_ridge=1.0, force_memory_cycles=4.0,
+                  force_gate=True, force_phase_coupling=True,
+                  force_lags_s=(0.03, 0.1, 0.3))          # frozen, validated
+        LearnerConfig.paper(**overrides)      # Eqs. 2-17 as printed (the defaults above;
+            # choices where the paper is silent: docs/formulation.md)
         LearnerConfig.improved(**overrides)   # regression="global", rls="full",
             # rls_init="continue", phase_mode="heel_strike", tau_mode="average",
-            # phase_hold=True, spike_rejection=True, coupled_target=True
+            # phase_hold=True, coupled_target=True, rls_psi_min=1e-6, rls_p_max=1e6,
+            # force_model="learned" (exo_codmp.dmp.force_coupling)
         LearnerConfig.from_toml(path, table=None) ; LearnerConfig.from_mapping(d, source=None)
     CoDMPLearner(config: LearnerConfig | None = None)
-        .run(t_s, y1, y2, force, cycles1, cycles2) -> CoDMPPrediction
+        .run(t_s, y1, y2, force, cycles1, cycles2, *, coupling_states=None) -> CoDMPPrediction
+            # coupling_states: (P1, P2) CouplingState from the participants' earlier trials
         .run_grid(t_s, y1, y2, force, cycles1, cycles2, Q, L, c) -> CoDMPPrediction
         .prepare(t_s, y1, y2, force, cycles1, cycles2) -> PreparedTrial   # grid-independent
         .integrate(prepared, Q, L, c) -> tuple[ndarray, ndarray]          # (n_grid, N) each
@@ -91,8 +98,12 @@ Algorithm 1 (``exo_codmp.dmp.learner``)::
                         prediction (before the end of the participant's first cycle, after its
                         last cycle)
         y1_dmp, y2_dmp: ndarray (N,)  the same model without coupling (C = 0)
+        coupling_states: (CouplingState | None, CouplingState | None)  learned couplings
         dmp1, dmp2: PeriodicDMP  the final learned models; ilc: PhaseILC | None (run() only)
         .coupling(prepared, Q, L, c) -> (C12 (n_grid, N), F_c (n_grid, n_bins))
+    CouplingState (frozen dataclass, exo_codmp.dmp.force_coupling): what a participant's
+        learned coupling has learned (info, moment, held_out_gains, gate, force_scale_n,
+        feature_names), carried from trial to trial
     baseline_predict(t_s, y, cycles, method="lwr", n_basis=25, alpha=8.0, beta=2.0) -> ndarray
         # (N,): for each cycle k >= 1 a batch DMP fitted on cycle k-1 predicts cycle k
         # (rollout from that cycle's initial state, its period); NaN on cycle 0 and outside.
@@ -113,6 +124,7 @@ from __future__ import annotations
 
 from exo_codmp.dmp._validate import DMPInputError
 from exo_codmp.dmp.codmp import CoDMP
+from exo_codmp.dmp.force_coupling import CouplingState
 from exo_codmp.dmp.ilc import PhaseILC
 from exo_codmp.dmp.learner import (
     CoDMPLearner,
@@ -129,6 +141,7 @@ __all__ = [
     "CoDMP",
     "CoDMPLearner",
     "CoDMPPrediction",
+    "CouplingState",
     "DMPInputError",
     "DMPState",
     "FullRLS",

@@ -38,7 +38,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from exo_codmp.dmp._validate import DMPInputError, as_finite_1d, check_uniform
-from exo_codmp.dmp.force_coupling import LearnedCoupling, learned_coupling
+from exo_codmp.dmp.force_coupling import (
+    CouplingState,
+    LearnedCoupling,
+    force_features,
+    learned_coupling,
+)
 from exo_codmp.dmp.ilc import PhaseILC, bin_interp, fill_bins, phase_bin
 from exo_codmp.dmp.periodic import TWO_PI, PeriodicDMP, discretize
 from exo_codmp.dmp.rls import FullRLS, PerBasisRLS
@@ -303,6 +308,7 @@ class CoDMPPrediction:
     dmp1: PeriodicDMP | None
     dmp2: PeriodicDMP | None
     ilc: PhaseILC | None = None
+    coupling_states: tuple[CouplingState | None, CouplingState | None] = (None, None)
 
 
 @dataclass
@@ -395,10 +401,11 @@ def _check_cycles(cycles: Any, n: int, key: str) -> list[tuple[int, int]]:
 
 
 def _fit_first(y: FloatArray, s: int, e: int, dt: float, cfg: LearnerConfig, key: str,
-               ) -> PeriodicDMP:
+               check_whole: bool = True) -> PeriodicDMP:
     dmp = PeriodicDMP(cfg.n_basis, cfg.alpha, cfg.beta)
     try:
-        dmp.fit(np.arange(e - s) * dt, y[s:e], period_s=(e - s) * dt, method=cfg.regression)
+        dmp.fit(np.arange(e - s) * dt, y[s:e], period_s=(e - s) * dt, method=cfg.regression,
+                check_whole=check_whole)
     except InputError as err:
         raise DMPInputError(f"first cycle: {err.message}", key=f"{key}[0]") from err
     return dmp
@@ -467,7 +474,8 @@ def _rls_schedule(cycles: list[tuple[int, int]], phase: FloatArray, tau: FloatAr
 
 
 def _prepare_participant(y: FloatArray, cycles: list[tuple[int, int]], dt: float,
-                         cfg: LearnerConfig, key: str) -> _Participant:
+                         cfg: LearnerConfig, key: str, check_whole: bool = True,
+                         ) -> _Participant:
     n = y.size
     out_mask = np.zeros(n, dtype=bool)
     for s, e in cycles[1:]:
@@ -476,7 +484,7 @@ def _prepare_participant(y: FloatArray, cycles: list[tuple[int, int]], dt: float
     if not cycles:
         return _Participant(-1, out_mask, nan, np.zeros((8, n)), np.ones(n), nan.copy(),
                             None, math.nan)
-    dmp = _fit_first(y, cycles[0][0], cycles[0][1], dt, cfg, key)
+    dmp = _fit_first(y, cycles[0][0], cycles[0][1], dt, cfg, key, check_whole)
     if len(cycles) < 2:
         return _Participant(-1, out_mask, nan, np.zeros((8, n)), np.full(n, dmp.tau),
                             nan.copy(), dmp, math.nan)
@@ -594,6 +602,8 @@ class CoDMPLearner:
         self.config = config if config is not None else LearnerConfig.paper()
         self._last_dw: list[FloatArray | None] = []
         self._last_uncoupled: list[FloatArray] | None = None
+        self._states_in: list[CouplingState | None] | None = None
+        self._states_out: list[CouplingState | None] = [None, None]
 
     def prepare(
         self,
@@ -708,37 +718,52 @@ class CoDMPLearner:
         """Coupled outputs of both participants for a grid: two arrays (n_grid, N)."""
         return self._integrate(prep, Q, L, c)[:2]
 
-    def learned(self, prep: PreparedTrial, *, with_force: bool = True,
+    def learned(self, prep: PreparedTrial, *,
+                states: Sequence[CouplingState | None] | None = None,
                 ) -> list[LearnedCoupling | None]:
-        """The learned, gated coupling of each participant (``force_model="learned"``,
-        :mod:`exo_codmp.dmp.force_coupling`); None for a participant without output.
-        ``with_force=False``: the same regression without the force features (the ablation)."""
+        """The learned, gated force coupling of each participant (``force_model="learned"``,
+        :mod:`exo_codmp.dmp.force_coupling`); None for a participant without output or a
+        trial without force."""
         cfg = prep.config
         out: list[LearnedCoupling | None] = []
-        if prep.ys is None or prep.cycles is None:
+        if prep.ys is None or prep.cycles is None or not prep.has_force:
             return [None, None]
-        force = -prep.e if (prep.has_force and with_force) else None
-        for part, y, cyc in zip(prep.parts, prep.ys, prep.cycles, strict=True):
+        force = -prep.e
+        sts = list(states) if states is not None else [None, None]
+        shadow = replace(cfg, coupled_target=False)
+        for part, y, cyc, st in zip(prep.parts, prep.ys, prep.cycles, sts, strict=True):
             if part.n0 < 0:
                 out.append(None)
                 continue
+            raw, names, f_scale = force_features(
+                y, part.y_dmp, force, part.phase, cyc, prep.dt, lags_s=cfg.force_lags_s,
+                phase_coupling=cfg.force_phase_coupling,
+                force_scale_n=None if st is None else st.force_scale_n)
+            feats = np.zeros_like(raw)
+            for j in range(raw.shape[1]):
+                # what the uncoupled learner would learn of this feature (it is linear in its
+                # input): only the rest is information it does not already have
+                col = raw[:, j]
+                try:
+                    learnt = _prepare_participant(col, cyc, prep.dt, shadow, "feature",
+                                                  check_whole=False).y_dmp
+                except InputError:  # a feature constant over the first cycle
+                    learnt = np.zeros_like(col)
+                feats[:, j] = col - np.where(np.isfinite(learnt), learnt, 0.0)
             out.append(learned_coupling(
-                y, part.y_dmp, force, part.phase, cyc, part.out_mask, prep.dt,
-                ridge=cfg.force_ridge, memory_cycles=cfg.force_memory_cycles,
-                lags_s=cfg.force_lags_s, phase_coupling=cfg.force_phase_coupling,
-                gate=cfg.force_gate))
+                y, part.y_dmp, feats, names, cyc, part.out_mask, ridge=cfg.force_ridge,
+                memory_cycles=cfg.force_memory_cycles, force_scale_n=f_scale,
+                gate=cfg.force_gate, state=st))
         return out
 
     def _integrate_learned(self, prep: PreparedTrial, ng: int,
                            ) -> tuple[FloatArray, FloatArray, FloatArray,
                                       list[tuple[float, float]]]:
-        lc = self.learned(prep)
-        lc0 = self.learned(prep, with_force=False) if prep.has_force else lc
+        lc = self.learned(prep, states=self._states_in)
+        self._states_out = [None if r is None else r.state for r in lc]
         outs: list[FloatArray] = []
         ends: list[tuple[float, float]] = []
-        unc: list[FloatArray] = []
-        for part, res, res0 in zip(prep.parts, lc, lc0, strict=True):
-            unc.append(part.y_dmp if res0 is None else part.y_dmp + res0.coupling)
+        for part, res in zip(prep.parts, lc, strict=True):
             out = np.full((ng, prep.n), np.nan)
             if part.n0 >= 0:
                 y = part.y_dmp if res is None else part.y_dmp + res.coupling
@@ -749,7 +774,6 @@ class CoDMPLearner:
                 ends.append((math.nan, math.nan))
             outs.append(out)
         self._last_dw = [None, None]
-        self._last_uncoupled = unc
         return outs[0], outs[1], np.zeros((ng, prep.config.n_bins)), ends
 
     def _integrate(self, prep: PreparedTrial, Q: Any, L: Any, c: Any,
@@ -848,9 +872,15 @@ class CoDMPLearner:
 
     def run(self, t_s: Any, y1: Any, y2: Any, force: Any,
             cycles1: Sequence[tuple[int, int]], cycles2: Sequence[tuple[int, int]],
+            *, coupling_states: Sequence[CouplingState | None] | None = None,
             ) -> CoDMPPrediction:
-        """Run Algorithm 1 on one trial with the config's (Q, L, c); outputs (N,)."""
+        """Run Algorithm 1 on one trial with the config's (Q, L, c); outputs (N,).
+
+        ``coupling_states``: what each participant's learned coupling (``force_model=
+        "learned"``) learned in earlier trials; the result's ``coupling_states`` carry on."""
         cfg = self.config
+        self._states_in = None if coupling_states is None else list(coupling_states)
+        self._states_out = [None, None]
         prep = self.prepare(t_s, y1, y2, force, cycles1, cycles2)
         self._last_uncoupled = None
         y1h, y2h, ff, ends = self._integrate(prep, cfg.Q, cfg.L, cfg.c)
@@ -860,6 +890,8 @@ class CoDMPLearner:
             ilc.feedforward = ff[0].copy()
             ilc.cycles = int(prep.errors.shape[0])
         res = self._result(prep, y1h[0], y2h[0], ilc, self._last_uncoupled)
+        res = replace(res, coupling_states=(self._states_out[0], self._states_out[1]))
+        self._states_in = None
         for dmp, (ye, ze), dw in zip((res.dmp1, res.dmp2), ends, self._last_dw, strict=True):
             if dmp is not None and math.isfinite(ye):
                 dmp.y, dmp.z = ye, ze

@@ -427,7 +427,8 @@ class PeriodicDMP:
 
     # ------------------------------------------------------------------ fitting
     def fit(
-        self, t_s: Any, y: Any, period_s: float | None = None, method: str = "lwr"
+        self, t_s: Any, y: Any, period_s: float | None = None, method: str = "lwr",
+        *, check_whole: bool = True,
     ) -> PeriodicDMP:
         """Batch regression of the weights on a demonstration of whole cycles.
 
@@ -444,6 +445,9 @@ class PeriodicDMP:
             ``"lwr"``: the paper's per-basis locally weighted regression,
             ``w_i = sum_n psi_i f_goal / (r sum_n psi_i)``; ``"global"``: all weights
             jointly by least squares on the normalised basis (Eq. 4).
+        check_whole : bool
+            Refuse a demonstration whose end does not meet its start (default). False: fit
+            any signal over the span (used to pass a force feature through the learner).
 
         Returns
         -------
@@ -481,7 +485,7 @@ class PeriodicDMP:
         step_max = float(np.max(np.abs(np.diff(yy))))
         if span <= 0.0:
             raise DMPInputError("the demonstration is constant: nothing to fit", key="y")
-        if jump > max(0.25 * span, 3.0 * step_max):
+        if check_whole and jump > max(0.25 * span, 3.0 * step_max):
             raise DMPInputError(
                 f"not whole cycles: the end differs from the start by {jump:.4g}"
                 f" ({100.0 * jump / span:.0f} % of the range); pass whole cycles",

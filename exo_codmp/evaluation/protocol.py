@@ -39,6 +39,7 @@ from exo_codmp.errors import InputError
 if TYPE_CHECKING:  # pragma: no cover
     from exo_codmp.dataset import Dataset, ProcessedTrial
     from exo_codmp.dmp import LearnerConfig, PeriodicDMP, PhaseILC
+    from exo_codmp.dmp.force_coupling import CouplingState
 
 __all__ = [
     "METHODS",
@@ -93,6 +94,9 @@ class EvalConfig:
     causal_force: bool = True
     baseline: str | None = None
     learner: LearnerConfig | None = None
+    #: carry each participant's learned force coupling from one trial to the next (in trial
+    #: order, so causal); False: every trial starts from nothing
+    carry_coupling: bool = True
 
     def __post_init__(self) -> None:
         if self.baseline not in (None, "lwr", "global"):
@@ -173,6 +177,7 @@ class TrialEvaluation:
     ilc: PhaseILC | None
     force_rms_per_cycle_n: F64
     warnings: list[str] = field(default_factory=list)
+    coupling_states: tuple[CouplingState | None, CouplingState | None] = (None, None)
 
 
 @dataclass
@@ -291,14 +296,19 @@ def prepare_inputs(ds: Dataset, pair: int, trial: int, config: EvalConfig) -> Tr
     )
 
 
-def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
-    """Co-DMP with learning and the baseline on one trial, scored per participant."""
+def evaluate_trial(inputs: TrialInputs, config: EvalConfig,
+                   coupling_states: Sequence[CouplingState | None] | None = None,
+                   ) -> TrialEvaluation:
+    """Co-DMP with learning and the baseline on one trial, scored per participant.
+
+    ``coupling_states``: (P1, P2) learned couplings from the participants' earlier trials."""
     from exo_codmp.dmp import CoDMPLearner, baseline_predict
     from exo_codmp.signals import cycle_rms
 
     lc = learner_config(config)
     pred = CoDMPLearner(lc).run(inputs.t_s, inputs.y1, inputs.y2, inputs.force,
-                                inputs.cycles1, inputs.cycles2)
+                                inputs.cycles1, inputs.cycles2,
+                                coupling_states=coupling_states)
     knee = {"P1": inputs.y1, "P2": inputs.y2}
     cyc = {"P1": inputs.cycles1, "P2": inputs.cycles2}
     codmp = {"P1": np.asarray(pred.y1_hat, dtype=np.float64),
@@ -334,6 +344,7 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
         cycles=cyc, scored=scored,
         rows=rows, dmp={"P1": pred.dmp1, "P2": pred.dmp2}, ilc=pred.ilc,
         force_rms_per_cycle_n=frms, warnings=list(inputs.warnings),
+        coupling_states=pred.coupling_states,
     )
 
 
@@ -350,5 +361,14 @@ def evaluate_dataset(
         raise InputError("the dataset has no trials", source=ds.toml_path, key="trials")
     # Validate every trial first so that nothing is computed for a dataset that will fail.
     inputs = [prepare_inputs(ds, p, k, cfg) for p, k in trials]
+    done: list[TrialEvaluation] = []
+    learned: dict[str, CouplingState | None] = {}  # by participant id, in trial order
+    for x in inputs:
+        states = [learned.get(pid) for pid in x.ids] if cfg.carry_coupling else None
+        ev = evaluate_trial(x, cfg, states)
+        for pid, st in zip(x.ids, ev.coupling_states, strict=True):
+            if st is not None:
+                learned[pid] = st
+        done.append(ev)
     return EvaluationResult(dataset=str(ds.root) if label is None else label, config=cfg,
-                            trials=[evaluate_trial(x, cfg) for x in inputs])
+                            trials=done)

@@ -18,7 +18,8 @@ def test_dmp_public_names_exist_and_are_documented() -> None:
         if name not in ("DMPInputError", "knee_like", "PreparedTrial"):
             assert name in doc, f"{name} is not documented in exo_codmp/dmp/__init__.py"
     sig = inspect.signature(dmp_pkg.PeriodicDMP.fit)
-    assert list(sig.parameters) == ["self", "t_s", "y", "period_s", "method"]
+    assert list(sig.parameters) == ["self", "t_s", "y", "period_s", "method", "check_whole"]
+    assert sig.parameters["check_whole"].kind is inspect.Parameter.KEYWORD_ONLY
     assert sig.parameters["method"].default == "lwr"
     sig = inspect.signature(dmp_pkg.PeriodicDMP.step)
     assert list(sig.parameters)[:4] == ["self", "dt", "C", "C_dot"]
