@@ -72,7 +72,8 @@ class EvalConfig:
     cycles:
         N, the number of predicted cycles scored per participant (paper: 5), >= 1.
     method:
-        ``"paper"`` (the paper's formulation exactly) or ``"improved"``.
+        ``"paper"`` (Eqs. 2-17 as printed; the choices where the paper is silent are in
+        docs/formulation.md) or ``"improved"``.
     Q, L, c:
         Override the learner's ILC parameters (Eqs. 15-16); ``None`` keeps the method's.
     causal_force:

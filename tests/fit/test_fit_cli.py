@@ -125,3 +125,23 @@ def test_fit_bad_dataset_and_arguments_exit_2(tmp_path: Path,
     assert main(["fit", str(tmp_path / "d"), "--out", str(tmp_path / "o"), "--cycles", "0"]) == 2
     assert "cycles" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_fit_tune_reports_held_out_score_and_fits_with_the_choice(
+        small_synth: tuple[Path, SynthDataset], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from exo_codmp.evaluation.tune import candidates
+
+    src, _ = small_synth
+    assert main(["fit", str(src), "--out", str(tmp_path / "o"), "--method", "improved",
+                 "--tune", "--no-plots", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    tune = doc["tune"]
+    assert tune["scheme"] == "leave-one-pair-out" and tune["chosen"] in candidates("improved")
+    # one pair: its two trials are the folds; each fold's choice never saw its cells
+    assert [f["held_out"] for f in tune["folds"]] == [[[1, 1]], [[1, 2]]]
+    held = [f["held_out_rmse_deg"] for f in tune["folds"]]
+    assert abs(tune["held_out_rmse_deg"] - sum(held) / 2) < 1e-12
+    for row in doc["rows"]:
+        assert row["rmse_uncoupled_deg"] > 0 and row["rmse_codmp_deg"] > 0
