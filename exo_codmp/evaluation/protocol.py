@@ -39,6 +39,7 @@ from exo_codmp.errors import InputError
 if TYPE_CHECKING:  # pragma: no cover
     from exo_codmp.dataset import Dataset, ProcessedTrial
     from exo_codmp.dmp import LearnerConfig, PeriodicDMP, PhaseILC
+    from exo_codmp.dmp.force_coupling import CouplingState
 
 __all__ = [
     "METHODS",
@@ -71,7 +72,8 @@ class EvalConfig:
     cycles:
         N, the number of predicted cycles scored per participant (paper: 5), >= 1.
     method:
-        ``"paper"`` (the paper's formulation exactly) or ``"improved"``.
+        ``"paper"`` (Eqs. 2-17 as printed; the choices where the paper is silent are in
+        docs/formulation.md) or ``"improved"``.
     Q, L, c:
         Override the learner's ILC parameters (Eqs. 15-16); ``None`` keeps the method's.
     causal_force:
@@ -93,6 +95,9 @@ class EvalConfig:
     causal_force: bool = True
     baseline: str | None = None
     learner: LearnerConfig | None = None
+    #: carry each participant's learned force coupling from one trial to the next (in trial
+    #: order, so causal); False: every trial starts from nothing
+    carry_coupling: bool = True
 
     def __post_init__(self) -> None:
         if self.baseline not in (None, "lwr", "global"):
@@ -142,10 +147,13 @@ class ResultRow:
     rmse_codmp_deg: float
     rmse_baseline_deg: float
     cycles_used: int
+    #: the same learner with the force removed (zero coupling): the ablation
+    rmse_uncoupled_deg: float = float("nan")
 
     def to_json(self) -> dict[str, Any]:
         return {"pair": self.pair, "trial": self.trial, "participant": self.participant,
                 "role": self.role, "rmse_codmp_deg": float(self.rmse_codmp_deg),
+                "rmse_uncoupled_deg": float(self.rmse_uncoupled_deg),
                 "rmse_baseline_deg": float(self.rmse_baseline_deg),
                 "cycles_used": int(self.cycles_used)}
 
@@ -162,6 +170,7 @@ class TrialEvaluation:
     force_n: F64 | None                  #: the force the Co-DMP saw (causal), N
     codmp_deg: dict[str, F64]
     baseline_deg: dict[str, F64]
+    uncoupled_deg: dict[str, F64]
     cycles: dict[str, list[tuple[int, int]]]
     scored: dict[str, list[tuple[int, int]]]
     rows: list[ResultRow]
@@ -169,6 +178,7 @@ class TrialEvaluation:
     ilc: PhaseILC | None
     force_rms_per_cycle_n: F64
     warnings: list[str] = field(default_factory=list)
+    coupling_states: tuple[CouplingState | None, CouplingState | None] = (None, None)
 
 
 @dataclass
@@ -287,18 +297,25 @@ def prepare_inputs(ds: Dataset, pair: int, trial: int, config: EvalConfig) -> Tr
     )
 
 
-def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
-    """Co-DMP with learning and the baseline on one trial, scored per participant."""
+def evaluate_trial(inputs: TrialInputs, config: EvalConfig,
+                   coupling_states: Sequence[CouplingState | None] | None = None,
+                   ) -> TrialEvaluation:
+    """Co-DMP with learning and the baseline on one trial, scored per participant.
+
+    ``coupling_states``: (P1, P2) learned couplings from the participants' earlier trials."""
     from exo_codmp.dmp import CoDMPLearner, baseline_predict
     from exo_codmp.signals import cycle_rms
 
     lc = learner_config(config)
     pred = CoDMPLearner(lc).run(inputs.t_s, inputs.y1, inputs.y2, inputs.force,
-                                inputs.cycles1, inputs.cycles2)
+                                inputs.cycles1, inputs.cycles2,
+                                coupling_states=coupling_states)
     knee = {"P1": inputs.y1, "P2": inputs.y2}
     cyc = {"P1": inputs.cycles1, "P2": inputs.cycles2}
     codmp = {"P1": np.asarray(pred.y1_hat, dtype=np.float64),
              "P2": np.asarray(pred.y2_hat, dtype=np.float64)}
+    uncoupled = {"P1": np.asarray(pred.y1_dmp, dtype=np.float64),
+                 "P2": np.asarray(pred.y2_dmp, dtype=np.float64)}
     bm = baseline_method(config)
     base = {r: np.asarray(baseline_predict(inputs.t_s, knee[r], cyc[r], method=bm,
                                            n_basis=lc.n_basis, alpha=lc.alpha, beta=lc.beta),
@@ -309,12 +326,14 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
     for i, role in enumerate(ROLES):
         sc = scored_cycles(cyc[role], config.cycles)
         scored[role] = sc
-        both = np.isfinite(codmp[role]) & np.isfinite(base[role])
+        both = (np.isfinite(codmp[role]) & np.isfinite(base[role])
+                & np.isfinite(uncoupled[role]))
         rows.append(ResultRow(
             pair=inputs.pair, trial=inputs.trial, participant=inputs.ids[i], role=role,
             rmse_codmp_deg=float(rmse_over_cycles(knee[role], codmp[role], sc, both)),
             rmse_baseline_deg=float(rmse_over_cycles(knee[role], base[role], sc, both)),
             cycles_used=len(sc),
+            rmse_uncoupled_deg=float(rmse_over_cycles(knee[role], uncoupled[role], sc, both)),
         ))
     if pred.dmp1 is None or pred.dmp2 is None:  # pragma: no cover - validated: >= 2 cycles
         raise InputError("a participant has no complete first cycle", source=inputs.file)
@@ -322,9 +341,11 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig) -> TrialEvaluation:
             if inputs.force is not None else np.zeros(0))
     return TrialEvaluation(
         pair=inputs.pair, trial=inputs.trial, file=inputs.file, t_s=inputs.t_s, knee_deg=knee,
-        force_n=inputs.force, codmp_deg=codmp, baseline_deg=base, cycles=cyc, scored=scored,
+        force_n=inputs.force, codmp_deg=codmp, baseline_deg=base, uncoupled_deg=uncoupled,
+        cycles=cyc, scored=scored,
         rows=rows, dmp={"P1": pred.dmp1, "P2": pred.dmp2}, ilc=pred.ilc,
         force_rms_per_cycle_n=frms, warnings=list(inputs.warnings),
+        coupling_states=pred.coupling_states,
     )
 
 
@@ -341,5 +362,14 @@ def evaluate_dataset(
         raise InputError("the dataset has no trials", source=ds.toml_path, key="trials")
     # Validate every trial first so that nothing is computed for a dataset that will fail.
     inputs = [prepare_inputs(ds, p, k, cfg) for p, k in trials]
+    done: list[TrialEvaluation] = []
+    learned: dict[str, CouplingState | None] = {}  # by participant id, in trial order
+    for x in inputs:
+        states = [learned.get(pid) for pid in x.ids] if cfg.carry_coupling else None
+        ev = evaluate_trial(x, cfg, states)
+        for pid, st in zip(x.ids, ev.coupling_states, strict=True):
+            if st is not None:
+                learned[pid] = st
+        done.append(ev)
     return EvaluationResult(dataset=str(ds.root) if label is None else label, config=cfg,
-                            trials=[evaluate_trial(x, cfg) for x in inputs])
+                            trials=done)
