@@ -59,7 +59,10 @@ def _learner_dict(result: EvaluationResult) -> dict[str, Any]:
         out = {}
         for f in dataclasses.fields(lc):
             v = getattr(lc, f.name)
-            out[f.name] = v if isinstance(v, (int, float, str, bool, type(None))) else repr(v)
+            if isinstance(v, tuple):  # e.g. force_lags_s: a JSON list, read back as a tuple
+                v = list(v)
+            out[f.name] = (v if isinstance(v, (int, float, str, bool, list, type(None)))
+                           else repr(v))
         return out
     return {"repr": repr(lc)}  # pragma: no cover
 
