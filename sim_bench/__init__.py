@@ -66,8 +66,9 @@ simulated timestamps it sets).
 Real time / two processes (udp_multicast): the bench side is the command
 ``exo-codmp sim leg SCENARIO --interface udp_multicast --channel GROUP [--duration S]
 [--seed N]`` (a whole Bench paced by ``MonotonicClock``, stops cleanly on SIGTERM); both
-processes must share ONE private network namespace: re-exec the controller through
-``sim_bench.netns.run_in_netns`` and start ``sim leg`` as its child. Outside such a namespace
+processes must share ONE private network namespace with no interface but loopback: re-exec
+the controller through ``sim_bench.netns.run_in_netns`` (or any ``unshare -n`` with multicast
+routed to ``lo``) and start ``sim leg`` beside it. Outside such a namespace
 udp_multicast is refused (``TransportError``, an InputError: one line, exit 2). In Python:
 ``Bench(sc, interface="udp_multicast", channel=GROUP, lockstep=False)`` then
 ``bench.run(clock=MonotonicClock())``. Frames the bench sends come back to it on

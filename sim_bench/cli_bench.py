@@ -840,7 +840,8 @@ def _fmt(v: Any, unit: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_bench.netns import in_private_netns, netns_available, netns_command
+    from exo_codmp.hw.bus import in_private_netns
+    from sim_bench.netns import netns_available, netns_command
 
     sc = _scenario_from_args(args)
     model = Path(args.model) if args.model else None
@@ -859,8 +860,7 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(f"udp_multicast needs a private network namespace: {why}",
                                  key="--bus")
             argv = [sys.executable, "-m", "exo_codmp", *_rebuild_argv(args)]
-            env = dict(os.environ, EXO_CODMP_PRIVATE_NETNS="1")
-            proc = subprocess.run(netns_command(argv), env=env, check=False)
+            proc = subprocess.run(netns_command(argv), check=False)
             return proc.returncode
         interface, channel = (("udp_multicast", "239.74.163.2") if bus == "udp_multicast"
                               else ("socketcan", bus.split(":", 1)[1]))

@@ -6,8 +6,9 @@
 - ``sim leg``: the whole bench (plant, walker, actuator, sensors, faults) of a scenario in real
   time, for a controller in another process (``exo-codmp bench --bus udp_multicast``).
 
-``--interface udp_multicast`` is refused outside a private network namespace (one line on
-stderr, exit status 2): run it through ``sim_bench.netns.run_in_netns``.
+``--interface udp_multicast`` is refused unless the network namespace has no interface but
+loopback (one line on stderr, exit status 2): run it under ``unshare -n`` with multicast routed
+to ``lo`` (``sim_bench.netns``).
 """
 
 from __future__ import annotations

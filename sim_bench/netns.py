@@ -4,6 +4,9 @@ python-can's ``udp_multicast`` interface sends to a multicast group on the defau
 network interface. The bench, its tests and benchmarks use it only inside a namespace made
 here: ``unshare -n`` (a fresh namespace, root or user namespaces needed), ``lo`` brought up
 with multicast enabled and ``224.0.0.0/4`` routed to it. No frame can leave the machine.
+Whether a process may use udp_multicast is decided from its namespace's interfaces alone
+(``exo_codmp.hw.bus.in_private_netns``: no interface but loopback); nothing here marks the
+processes it starts.
 """
 
 from __future__ import annotations
@@ -14,10 +17,7 @@ import shutil
 import subprocess
 from collections.abc import Mapping, Sequence
 
-__all__ = ["NETNS_ENV_FLAG", "in_private_netns", "netns_available", "netns_command", "run_in_netns"]
-
-#: Set in the environment of every process started through :func:`netns_command`.
-NETNS_ENV_FLAG = "EXO_CODMP_PRIVATE_NETNS"
+__all__ = ["netns_available", "netns_command", "run_in_netns"]
 
 _SETUP = (
     "ip link set lo up && ip link set lo multicast on && "
@@ -52,11 +52,6 @@ def netns_available() -> tuple[bool, str]:
     return True, ""
 
 
-def in_private_netns() -> bool:
-    """True in a process started by :func:`netns_command` (multicast stays on loopback)."""
-    return os.environ.get(NETNS_ENV_FLAG) == "1"
-
-
 def run_in_netns(
     argv: Sequence[str],
     *,
@@ -65,11 +60,9 @@ def run_in_netns(
     check: bool = False,
 ) -> subprocess.CompletedProcess[str]:
     """Run ``argv`` (``[sys.executable, "-m", ...]``) in a private namespace, capturing output."""
-    full_env = dict(os.environ if env is None else env)
-    full_env[NETNS_ENV_FLAG] = "1"
     return subprocess.run(
         netns_command(argv),
-        env=full_env,
+        env=dict(os.environ if env is None else env),
         capture_output=True,
         text=True,
         timeout=timeout,

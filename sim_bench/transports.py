@@ -7,9 +7,10 @@ Transports (python-can interfaces):
   (``preserve_timestamps=True``) so a lockstep run stamps simulated time: byte- and
   time-identical for a seed.
 - ``udp_multicast``: bench and controller in separate processes. It sends to the default
-  network interface, so it is opened ONLY inside a private network namespace made by
-  :mod:`sim_bench.netns` (``in_private_netns()``); anywhere else :func:`open_bench_bus` raises
-  :class:`TransportError`. A sender hears its own frames: the bench filters its echoes.
+  network interface, so it is opened ONLY in a network namespace with no interface but
+  loopback (``exo_codmp.hw.bus.in_private_netns()``, e.g. one made by :mod:`sim_bench.netns`);
+  anywhere else :func:`open_bench_bus` raises :class:`TransportError`. A sender hears its own
+  frames: the bench filters its echoes.
 - ``socketcan``: a (v)can interface named by ``channel`` (e.g. ``vcan0``).
 - ``sim_lockstep`` (:class:`LockstepBus`, ``exo-codmp bench --bus lockstep``): one process, the
   same send/receive semantics as ``virtual`` (a bus does not hear its own frames unless
@@ -36,11 +37,11 @@ from typing import Any
 import can
 
 from exo_codmp.errors import InputError
+from exo_codmp.hw.bus import udp_multicast_refusal
 from exo_codmp.runtime.clock import Clock, MonotonicClock, SimulatedClock
-from sim_bench.netns import in_private_netns
 
 __all__ = ["INTERFACES", "LOCKSTEP_INTERFACE", "LockstepBus", "TransportError", "make_clock",
-           "message", "open_bench_bus", "udp_refusal"]
+           "message", "open_bench_bus"]
 
 #: The in-process lockstep transport's interface name (:class:`LockstepBus`).
 LOCKSTEP_INTERFACE = "sim_lockstep"
@@ -51,14 +52,6 @@ UDP_CHANNEL_DEFAULT = "239.74.163.2"
 
 class TransportError(InputError):
     """A transport that is unknown or not allowed here."""
-
-
-def udp_refusal() -> str | None:
-    """None when udp_multicast may be used here, else the one-line reason."""
-    if in_private_netns():
-        return None
-    return ("udp_multicast is only allowed inside a private network namespace "
-            "(run it through sim_bench.netns.run_in_netns); refusing to send to the host network")
 
 
 def open_bench_bus(interface: str, channel: str, *, lockstep: bool = True,
@@ -86,7 +79,7 @@ def open_bench_bus(interface: str, channel: str, *, lockstep: bool = True,
         return LockstepBus(channel=channel, preserve_timestamps=lockstep,
                            receive_own_messages=False, **kwargs)
     if interface == "udp_multicast":
-        reason = udp_refusal()
+        reason = udp_multicast_refusal()
         if reason is not None:
             raise TransportError(reason, key="interface")
         return can.Bus(interface="udp_multicast", channel=channel, **kwargs)

@@ -71,9 +71,10 @@ Buses and drivers (``exo_codmp.hw.bus``, ``exo_codmp.hw.drivers``)
 ::
 
     open_bus(**kwargs) -> can.BusABC   # python-can config: explicit > can.rc > env > files;
-                                       # refuses udp_multicast outside a private netns
+                                       # refuses udp_multicast unless loopback-only
     open_udp_multicast_bus(channel=None, **kwargs) -> can.BusABC   # same refusal
-    in_private_netns() -> bool         # EXO_CODMP_PRIVATE_NETNS == "1" (copy of sim_bench's)
+    in_private_netns() -> bool         # the network namespace has no interface but loopback
+    udp_multicast_refusal() -> str | None   # None, or the one-line reason udp is refused
     CanNode(bus, *, owns_bus=False, send_errors="raise", listeners=(), max_events=1024)
       .add(handler)                 # drivers call this themselves
       .poll(now_s, max_frames=None) -> int          # non-threaded: recv(timeout=0) until empty
@@ -132,6 +133,7 @@ from exo_codmp.hw.bus import (
     in_private_netns,
     open_bus,
     open_udp_multicast_bus,
+    udp_multicast_refusal,
 )
 from exo_codmp.hw.codec import (
     CommandRangeError,
@@ -228,4 +230,5 @@ __all__ = [
     "parse_sensor_frame",
     "profile_search_path",
     "reply_id",
+    "udp_multicast_refusal",
 ]

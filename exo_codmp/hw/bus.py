@@ -28,7 +28,6 @@ on send sets ``bus_off``.
 from __future__ import annotations
 
 import errno
-import os
 import socket
 import threading
 from collections import deque
@@ -52,6 +51,7 @@ __all__ = [
     "in_private_netns",
     "open_bus",
     "open_udp_multicast_bus",
+    "udp_multicast_refusal",
 ]
 
 #: SocketCAN error-frame class bits (linux/can/error.h) carried in the arbitration id.
@@ -69,14 +69,72 @@ class BusConfigError(InputError):
     host network)."""
 
 
-def in_private_netns() -> bool:
-    """True inside a private network namespace made by ``sim_bench.netns``.
+#: ioctl(2) request and flag of <linux/sockios.h>, <net/if.h>: an interface's flags.
+_SIOCGIFFLAGS = 0x8913
+_IFF_LOOPBACK = 0x8
 
-    A copy of ``sim_bench.netns.in_private_netns`` (``exo_codmp`` never imports the bench):
-    ``sim_bench.netns.run_in_netns`` sets ``EXO_CODMP_PRIVATE_NETNS=1`` for the processes it
-    starts under ``unshare -n`` with multicast routed to ``lo``.
+
+def _is_loopback(name: str) -> bool:
+    """Whether the kernel flags interface ``name`` as a loopback (IFF_LOOPBACK); False when
+    the flags cannot be read (the caller then refuses)."""
+    try:
+        import fcntl
+        import struct
+
+        req = struct.pack("16sH14x", name.encode()[:15], 0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            flags = struct.unpack("16sH14x", fcntl.ioctl(s, _SIOCGIFFLAGS, req))[1]
+    except (ImportError, OSError):
+        return False
+    return bool(flags & _IFF_LOOPBACK)
+
+
+def _interface_names() -> list[str] | None:
+    """The interfaces of this process's network namespace (None: they cannot be listed).
+
+    ``socket.if_nameindex()`` (netlink, per namespace), else ``/proc/self/net/dev`` (also per
+    namespace). Not ``/sys/class/net``: after ``unshare -n`` without a new sysfs mount it
+    still lists the host's interfaces.
     """
-    return os.environ.get("EXO_CODMP_PRIVATE_NETNS") == "1"
+    try:
+        return [name for _, name in socket.if_nameindex()]
+    except (AttributeError, OSError):
+        pass
+    try:
+        with open("/proc/self/net/dev", encoding="ascii") as f:
+            lines = f.read().splitlines()[2:]
+    except OSError:
+        return None
+    return [ln.split(":", 1)[0].strip() for ln in lines if ":" in ln]
+
+
+def udp_multicast_refusal() -> str | None:
+    """None when multicast cannot leave the machine, else the one-line reason to refuse.
+
+    "Cannot leave the machine": this process's network namespace has no interface but its
+    loopback (``IFF_LOOPBACK``), whatever the loopback's state. Any other interface -- up or
+    down, physical, virtual (veth, dummy, tun) -- could carry the frames out (or be brought up
+    later), so it refuses. Decided from the interfaces themselves, read afresh on every call;
+    no environment variable is consulted.
+    """
+    names = _interface_names()
+    if names is None:
+        return ("udp_multicast refused: cannot list this network namespace's interfaces, so "
+                "cannot tell that multicast stays on this machine")
+    others = [n for n in names if not _is_loopback(n)]
+    if not others and names:
+        return None
+    shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+    return (f"udp_multicast refused: this network namespace has interfaces other than "
+            f"loopback ({shown or 'none at all'}), so multicast could leave the machine; run it "
+            "in a private network namespace with only loopback (unshare -n, lo up, "
+            "224.0.0.0/4 routed to lo: docs/can-profiles.md)")
+
+
+def in_private_netns() -> bool:
+    """True when this process's network namespace has no interface but loopback
+    (:func:`udp_multicast_refusal` is None): udp_multicast cannot leave the machine."""
+    return udp_multicast_refusal() is None
 
 
 def open_bus(**kwargs: Any) -> can.BusABC:
@@ -85,7 +143,8 @@ def open_bus(**kwargs: Any) -> can.BusABC:
     Explicit keyword arguments win, then ``can.rc``, then the ``CAN_INTERFACE``,
     ``CAN_CHANNEL``, ``CAN_BITRATE`` (and ``CAN_CONFIG``) environment variables, then the
     config files (``~/can.conf``, ``~/.canrc``, ...), exactly as ``can.Bus()`` resolves them.
-    Nothing is hard-coded. ``udp_multicast`` is refused outside a private network namespace.
+    Nothing is hard-coded. ``udp_multicast`` is refused unless the network namespace is
+    loopback-only.
 
     Raises
     ------
@@ -104,10 +163,10 @@ def open_bus(**kwargs: Any) -> can.BusABC:
     if not interface:
         raise BusConfigError("no CAN interface configured (pass interface=..., set can.rc, "
                              "CAN_INTERFACE or a python-can config file)", key="interface")
-    if interface == "udp_multicast" and not in_private_netns():
-        raise BusConfigError("udp_multicast sends on the default network interface: only "
-                             "allowed inside a private network namespace "
-                             "(sim_bench.netns.run_in_netns)", key="interface")
+    if interface == "udp_multicast":
+        why = udp_multicast_refusal()
+        if why is not None:
+            raise BusConfigError(why, key="interface")
     try:
         return can.Bus(**config)
     except (can.CanError, OSError) as err:
@@ -116,11 +175,8 @@ def open_bus(**kwargs: Any) -> can.BusABC:
 
 
 def open_udp_multicast_bus(channel: str | None = None, **kwargs: Any) -> can.BusABC:
-    """Open python-can's udp_multicast bus; refuses (``BusConfigError``) outside a private
-    network namespace so no frame can leave loopback."""
-    if not in_private_netns():
-        raise BusConfigError("udp_multicast refused: not inside a private network namespace",
-                             key="interface")
+    """Open python-can's udp_multicast bus; refuses (``BusConfigError``) unless the network
+    namespace is loopback-only (:func:`udp_multicast_refusal`), so no frame can leave."""
     if channel is None:
         from can.interfaces.udp_multicast import UdpMulticastBus
 

@@ -136,8 +136,7 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
         wait $REC
     """)
     proc = subprocess.run(netns_command(["sh", "-c", script]), capture_output=True, text=True,
-                          timeout=120, env={**__import__("os").environ,
-                                            "EXO_CODMP_PRIVATE_NETNS": "1"}, check=False)
+                          timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "recording:" in proc.stderr  # the live progress line
     raw = load_dataset(source).read_trial(1, 1)
