@@ -14,6 +14,7 @@ to ``lo`` (``sim_bench.netns``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import signal
 import sys
@@ -46,6 +47,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    f"{_PENDULUM_MASS_KG:g} kg, {_PENDULUM_LENGTH_M:g} m pendulum")
     a.add_argument("--duration", type=float, default=None, dest="duration_s",
                    help="seconds to run (default: until SIGINT/SIGTERM)")
+    _firmware_timeout_arg(a)
     a.set_defaults(func=run_actuator)
 
     r = sub.add_parser("rig", help="stream a three-legged trial as the rig's sensors",
@@ -69,13 +71,31 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     _bus_args(g)
     g.add_argument("--duration", type=float, default=None, dest="duration_s")
     g.add_argument("--seed", type=int, default=None)
+    _firmware_timeout_arg(g)
     g.set_defaults(func=run_leg)
+
+
+def _firmware_timeout_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--firmware-timeout", type=float, default=None, metavar="S",
+                   dest="firmware_timeout_s",
+                   help="the emulated unit's command watchdog (CAN timeout) in seconds; 0 = "
+                   "off, as on a unit fresh from the factory (default: the profile's "
+                   "timing.command_timeout_s, or the scenario's [firmware] setting)")
+
+
+def _check_firmware_timeout(value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise InputError(f"must be >= 0 (0 = off), got {value!r}", key="--firmware-timeout")
 
 
 def _bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--interface", required=True, choices=("virtual", "udp_multicast",
                                                           "socketcan"))
     p.add_argument("--channel", required=True, help="virtual channel, multicast group or vcan")
+
+
+def _timeout_text(timeout_s: float) -> str:
+    return f"{timeout_s * 1e3:g} ms" if timeout_s > 0 else "off"
 
 
 def _check_duration(value: float | None) -> None:
@@ -113,13 +133,15 @@ def run_actuator(args: argparse.Namespace) -> int:
     from sim_bench.transports import open_bench_bus
 
     _check_duration(args.duration_s)
+    _check_firmware_timeout(args.firmware_timeout_s)
     profile = load_actuator_profile(args.profile)
     params = FirmwareParams()
     load_inertia = 0.0
     if args.load == "pendulum":
         load_inertia = _PENDULUM_MASS_KG * _PENDULUM_LENGTH_M ** 2
     params = FirmwareParams(output_inertia_kgm2=params.output_inertia_kgm2
-                            * (profile.gear_ratio / 9.0) ** 2 + load_inertia)
+                            * (profile.gear_ratio / 9.0) ** 2 + load_inertia,
+                            command_timeout_s=args.firmware_timeout_s)
     emu = ActuatorEmulator(profile, args.motor_id, params)
     bus = open_bench_bus(args.interface, args.channel, lockstep=False)
     clock = MonotonicClock()
@@ -156,7 +178,8 @@ def run_actuator(args: argparse.Namespace) -> int:
         bus.shutdown()
     c = emu.counters
     print(f"sim actuator {profile.name} id {emu.motor_id}: {c.frames_rx} frames received, "
-          f"{c.replies} replies, {c.timeouts} watchdog timeouts", file=sys.stderr)
+          f"{c.replies} replies, {c.timeouts} watchdog timeouts (firmware timeout "
+          f"{_timeout_text(emu.command_timeout_s)})", file=sys.stderr)
     return 0
 
 
@@ -186,9 +209,13 @@ def run_leg(args: argparse.Namespace) -> int:
     from sim_bench.scenario import load_scenario
 
     _check_duration(args.duration_s)
+    _check_firmware_timeout(args.firmware_timeout_s)
     sc = load_scenario(args.scenario)
     if args.seed is not None:
         sc = sc.with_changes(seed=args.seed)
+    if args.firmware_timeout_s is not None:
+        sc = sc.with_changes(firmware=dataclasses.replace(
+            sc.firmware, command_timeout_s=args.firmware_timeout_s))
     with Bench(sc, channel=args.channel, interface=args.interface, lockstep=False) as bench, \
             _Stop() as stop:
         clock = MonotonicClock()
@@ -200,5 +227,6 @@ def run_leg(args: argparse.Namespace) -> int:
             clock.sleep_until(t0 + k * bench.dt_s)
             bench.step()
         print(f"sim leg {sc.name}: {bench.t_s:.3f} s, {bench.frames_received} frames received, "
-              f"{bench.frames_sent} sent", file=sys.stderr)
+              f"{bench.frames_sent} sent (firmware timeout "
+              f"{_timeout_text(bench.actuator.command_timeout_s)})", file=sys.stderr)
     return 0

@@ -23,8 +23,12 @@ Behaviour (``docs/bench.md`` has the sources):
   at the start of the step (zero-order hold over the plant's internal step), then saturated to
   the profile's torque range (wire frame) and, when the reply carries current, to
   ``current_range_a * torque_constant * gear_ratio``.
-- Command watchdog: after ``timing.command_timeout_s`` (25 ms in the Cheetah lineage) without a
+- Command watchdog ("CAN timeout"): after ``FirmwareParams.command_timeout_s`` without a
   command frame, setpoints and gains are zeroed (the filtered feed-forward then decays to 0).
+  It is a per-unit setting: ``None`` (default) takes the profile's ``timing.command_timeout_s``
+  (25 ms, the Cheetah-lineage source default); ``0`` turns it OFF, as on a CubeMars unit
+  reported to ship with its CAN timeout at 0: the last command's torque then stays applied
+  for as long as no frame comes (``exo-codmp sim actuator|leg --firmware-timeout 0``).
 - Temperature: first-order thermal model of the winding,
   ``C dT/dt = I^2 R - (T - T_amb) / R_th`` with ``I = |tau_wire| / (k_t * gear_ratio)``. Above
   ``reply.over_temperature_c`` the firmware reports error code 1 (over-temperature) and applies
@@ -81,9 +85,14 @@ class FirmwareParams:
     friction_viscous_nms_rad: float = 0.05
     friction_coulomb_nm: float = 0.15
     firmware_dt_s: float = FIRMWARE_DT_S
+    #: The unit's command watchdog (s): None = the profile's ``timing.command_timeout_s``,
+    #: 0 = off (a unit fresh from the factory, reportedly)
+    command_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
+            if name == "command_timeout_s" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value)):
                 raise InputError(f"must be a finite number, got {value!r}", key=name)
@@ -249,7 +258,11 @@ class ActuatorEmulator:
         self._reply_id = reply_id(profile, self.motor_id)
         self._reply_ext = profile.reply_extended
         self._command_ext = profile.command_extended
-        self._command_timeout_s = profile.command_timeout_s
+        tmo = self.params.command_timeout_s
+        #: the firmware watchdog in force (s); 0: off
+        self.command_timeout_s = profile.command_timeout_s if tmo is None else float(tmo)
+        self._command_timeout_s = self.command_timeout_s if self.command_timeout_s > 0 \
+            else math.inf
         self._direction = profile.axis_direction
         self._amps_div = profile.torque_constant_nm_per_a * profile.gear_ratio
         self._over_c = profile.over_temperature_c

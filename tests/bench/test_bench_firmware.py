@@ -12,9 +12,10 @@ from bench_helpers import drain, replies, send
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from exo_codmp.errors import InputError
 from exo_codmp.hw import codec, list_profiles, load_actuator_profile
 from sim_bench.bench import Bench
-from sim_bench.firmware import FIRMWARE_DT_S, ActuatorEmulator, FastCodec
+from sim_bench.firmware import FIRMWARE_DT_S, ActuatorEmulator, FastCodec, FirmwareParams
 from sim_bench.scenario import load_scenario
 
 GOLDEN = Path(__file__).resolve().parents[1] / "hw" / "golden"
@@ -284,6 +285,33 @@ def test_command_timeout_observed_on_the_bus(channel: str, host_bus: can.BusABC,
         assert before and min(before) > 2.8
         assert after and max(abs(x) for x in after) < 0.05
         assert bench.actuator.counters.timeouts == 1
+
+
+@pytest.mark.parametrize("timeout_s, persists", [(0.0, True), (None, False), (0.1, True)],
+                         ids=["off", "profile-25ms", "100ms"])
+def test_firmware_watchdog_is_a_unit_setting_that_can_be_off(timeout_s: float | None,
+                                                               persists: bool) -> None:
+    """0 = off (a factory unit): 40 ms after the last command its torque is still applied;
+    the profile's 25 ms zeroes it; a unit set to 100 ms still holds it at 40 ms."""
+    prof = load_actuator_profile("ak80-9_mit_v2")
+    emu = ActuatorEmulator(prof, params=FirmwareParams(command_timeout_s=timeout_s))
+    assert emu.command_timeout_s == (prof.command_timeout_s if timeout_s is None else timeout_s)
+    emu.on_frame(codec.make_enter_motor_mode(prof).to_message(), 0.0)
+    cmd = codec.make_command(prof, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0, tau_ff_nm=3.0)
+    t = 0.0
+    for _ in range(50):
+        emu.on_frame(cmd.to_message(), t)
+        emu.output_torque(1e-3)
+        t += 1e-3
+    while emu.t_s < t + 0.040:  # 40 ms without a frame
+        tau = emu.output_torque(1e-3)
+    assert (abs(tau) > 2.9) is persists, tau
+    assert emu.counters.timeouts == (0 if persists else 1)
+
+
+def test_firmware_timeout_must_be_a_non_negative_number() -> None:
+    with pytest.raises(InputError, match="command_timeout_s"):
+        FirmwareParams(command_timeout_s=-0.01)
 
 
 def test_zero_blackout_observed_on_the_bus(channel: str, host_bus: can.BusABC,
