@@ -29,6 +29,7 @@ BUILTIN_COMMANDS: tuple[str, ...] = (
     "exo_codmp.cli.sweep",
     "exo_codmp.cli.can",
     "exo_codmp.cli.run",
+    "exo_codmp.cli.guard",
     "exo_codmp.cli.record",
 )
 

@@ -10,6 +10,13 @@ SIGUSR1 asks for a reset of a latched fault and a new enable (refused while its 
 persists). ``--check`` validates the configuration, loads the model, opens the bus and listens,
 asks the actuator for its state with an "exit motor mode" frame (which never enables it) and
 reports what answered; exit status 0 only if the actuator and every configured sensor did.
+
+The config must state the unit's firmware CAN timeout (``[actuator] firmware_timeout_s``; a
+one-line error, exit 2, otherwise); 0 (off) or above 100 ms prints a warning and runs. Without
+``--check``, ``run`` starts the bus guardian (``exo-codmp guard``, :mod:`exo_codmp.runtime.guard`)
+as a separate process in its own session before enabling the motor and stops it (SIGTERM) after
+its own stop sequence; ``[guard] enabled = false`` opts out. If the guardian stops the
+actuator, ``run`` stops too and exits 1.
 """
 
 from __future__ import annotations
@@ -100,21 +107,68 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
 
 
 def run(args: argparse.Namespace) -> int:
-    import signal
-    import threading
-
-    from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.config import load_runtime_config
-    from exo_codmp.runtime.controller import ExoController, RecoveryConfig
-    from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.recorder import write_session
+    from exo_codmp.runtime.guard import firmware_timeout_warning
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
     cfg = load_runtime_config(args.config)
+    warning = firmware_timeout_warning(cfg)  # InputError when the config does not state it
+    if warning is not None:
+        print(warning, file=sys.stderr)
     if args.check:
         return check(cfg, listen_s=args.listen)
+    guard = _start_guardian(cfg, args.config)
+    try:
+        rc = _drive(args, cfg, guard)
+    finally:
+        grc = None if guard is None else guard.stop()
+    if grc not in (None, 0):
+        print(f"the bus guardian (pid {guard.pid if guard else '?'}) "
+              + ("is still running" if grc == -1 else
+                 f"stopped the actuator (exit status {grc}): see its 'guard:' lines"),
+              file=sys.stderr)
+        return 1
+    return rc
+
+
+def _start_guardian(cfg: Any, config_path: str) -> Any:
+    """The bus guardian beside this process (docs/deploying.md), or None when ``[guard]
+    enabled = false`` or the bus is python-can's in-process ``virtual`` one."""
+    import can
+
+    from exo_codmp.runtime.guard import GuardianProcess
+
+    if not cfg.guard.enabled:
+        print("guard: not started ([guard] enabled = false)", file=sys.stderr)
+        return None
+    try:
+        interface = can.util.load_config(config=cfg.bus.kwargs()).get("interface")
+    except (can.CanInterfaceNotImplementedError, ValueError):
+        interface = None  # ExoController.from_config reports it
+    if interface == "virtual":
+        print("guard: not started: python-can's virtual bus does not cross processes",
+              file=sys.stderr)
+        return None
+    return GuardianProcess(config_path)
+
+
+def _drive(args: argparse.Namespace, cfg: Any, guard: Any) -> int:
+    import signal
+    import threading
+
+    from exo_codmp.runtime.clock import MonotonicClock
+    from exo_codmp.runtime.controller import ExoController, RecoveryConfig
+    from exo_codmp.runtime.loop import FixedRateLoop
+    from exo_codmp.runtime.recorder import write_session
+
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
+    if guard is not None:
+        try:
+            guard.wait_ready()
+        except BaseException:
+            ctl.close()
+            raise
     clock = MonotonicClock()
     period = cfg.dt_s
     reset_requested = threading.Event()
@@ -129,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
                 ctl.start(t_s)
         if ctl.enable_failed is not None:
             loop.request_stop(f"enable failed: {ctl.enable_failed}")
+        if guard is not None and ctl.counters.ticks % 100 == 0 and guard.poll() is not None:
+            loop.request_stop(f"the bus guardian exited (status {guard.poll()})")
         if ctl.counters.ticks % status_every == 0:
             tau = ctl.last_tau_nm
             print(f"\r{t_s - t0:8.1f} s  {ctl.state:<9}  tau {tau:+7.3f} N·m  faults "

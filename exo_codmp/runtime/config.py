@@ -15,6 +15,7 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
     [actuator]
     profile = "ak80-9_mit_v2"      # a name in hw/can_profiles/ or a path to a profile TOML
     motor_id = 1
+    firmware_timeout_s = 0.025     # THIS unit's firmware CAN timeout (0 = off); run needs it
 
     [sensors]                      # profile names or paths; "" = not fitted
     interaction = "interaction_torque"
@@ -33,6 +34,10 @@ Co-DMP generator; see ``docs/deploying.md`` for a complete example)::
     [enable]
     reply_timeout_s = 0.2          # wait this long for the motor-mode reply
     attempts = 3
+
+    [guard]                        # the bus guardian (exo_codmp.runtime.guard)
+    enabled = true                 # run starts it beside itself
+    missed_periods = 3.0           # it stops the actuator after this many silent periods
 
     [model]       # exo_codmp.config.LegModelConfig
     [controller]  # exo_codmp.config.ControllerConfig
@@ -61,6 +66,7 @@ __all__ = [
     "ActuatorConfig",
     "BusConfig",
     "EnableConfig",
+    "GuardConfig",
     "ReferenceConfig",
     "RuntimeConfig",
     "SensorsConfig",
@@ -102,11 +108,18 @@ class BusConfig:
         return out
 
 
+#: Above this a firmware CAN timeout is too long to count as a watchdog (``run`` warns).
+FIRMWARE_TIMEOUT_WARN_S = 0.1
+
+
 @dataclass(frozen=True)
 class ActuatorConfig:
     profile: str = "ak80-9_mit_v2"
     motor_id: int | None = None
     reply_timeout_s: float | None = None
+    #: The unit's firmware command watchdog ("CAN timeout"), as the unit was configured (a
+    #: per-unit setting, not the model's): 0 = off. ``run`` refuses a config without it.
+    firmware_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if not self.profile:
@@ -115,6 +128,8 @@ class ActuatorConfig:
             raise InputError(f"must be in [0, 2047], got {self.motor_id}", key="motor_id")
         if self.reply_timeout_s is not None:
             _num("reply_timeout_s", self.reply_timeout_s, lo=0.0, open_lo=True, hi=1.0)
+        if self.firmware_timeout_s is not None:
+            _num("firmware_timeout_s", self.firmware_timeout_s, lo=0.0, hi=60.0)
 
 
 @dataclass(frozen=True)
@@ -182,6 +197,19 @@ class EnableConfig:
 
 
 @dataclass(frozen=True)
+class GuardConfig:
+    """The bus guardian (``exo-codmp guard``, docs/deploying.md): ``run`` starts it beside
+    itself unless ``enabled = false``; it stops the actuator when the controller's command
+    frames stop for ``missed_periods`` control periods."""
+
+    enabled: bool = True
+    missed_periods: float = 3.0
+
+    def __post_init__(self) -> None:
+        _num("missed_periods", self.missed_periods, lo=2.0, hi=1000.0)
+
+
+@dataclass(frozen=True)
 class RuntimeConfig:
     """The deployment configuration of ``exo-codmp run`` (module docstring for the TOML)."""
 
@@ -192,6 +220,7 @@ class RuntimeConfig:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     reference: ReferenceConfig = field(default_factory=lambda: ReferenceConfig("fourier"))
     enable: EnableConfig = field(default_factory=EnableConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
     model: LegModelConfig = field(default_factory=LegModelConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)

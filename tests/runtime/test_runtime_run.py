@@ -57,6 +57,8 @@ realtime = false
 [bus]
 interface = "virtual"
 channel = "{channel}"
+[actuator]
+firmware_timeout_s = 0.025
 [reference]
 generator = "codmp"
 model = "{default_model_path()}"

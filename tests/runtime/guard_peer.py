@@ -1,0 +1,306 @@
+"""Run INSIDE a private network namespace (tests/runtime/test_runtime_guard.py and
+benchmarks/guard.py start it through ``sim_bench.netns.run_in_netns``).
+
+Three kinds of process on one udp_multicast bus: ``exo-codmp sim leg nominal`` (the emulated
+actuator and sensors, firmware watchdog as ``--firmware-timeout``), ``exo-codmp run`` (the
+controller; it starts the bus guardian unless the mode is ``none``) and this observer, which
+only listens (python-can's kernel receive timestamps) until it SIGKILLs ``run`` mid-stride.
+
+Modes: ``guard`` (firmware watchdog off, guardian on), ``none`` (neither), ``watchdog`` (the
+firmware's 25 ms, guardian off), ``clean`` (guardian on, ``run --duration`` ends normally).
+Per kill it prints nothing; at the end ONE JSON line: the per-kill records and the logs' tails.
+
+The observer is this process's own oracle: it decodes frames with python-can only (the MIT
+layout of the research notes), not the package's codec: a command's torque is the last 12
+bits scaled over the profile's t range; a reply's torque is bits 12..23 of bytes 1-5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+
+GROUP = "239.74.163.11"
+T_RANGE = (-18.0, 18.0)  # ak80-9_mit_v2 [M p.50]
+MOTOR_ID = 1
+EXIT = bytes.fromhex("FFFFFFFFFFFFFFFD")
+ENTER = bytes.fromhex("FFFFFFFFFFFFFFFC")
+PERIOD_S = 1e-3
+MISSED = 3
+
+
+def _u2f(u: int, lo: float, hi: float) -> float:
+    return u * (hi - lo) / 4095 + lo
+
+
+def cmd_torque(data: bytes) -> float:
+    return _u2f(int.from_bytes(data, "big") & 0xFFF, *T_RANGE)
+
+
+def reply_torque(data: bytes) -> float:
+    acc = int.from_bytes(data[:6], "big")
+    return _u2f(acc & 0xFFF, *T_RANGE)
+
+
+def write_config(workdir: Path, *, guard: bool, firmware_timeout_s: float,
+                 realtime: bool) -> Path:
+    from sim_bench.cli_bench import bench_runtime_config, default_model_path
+    from sim_bench.scenario import load_scenario
+
+    sc = load_scenario("nominal")
+    cfg = bench_runtime_config(sc, default_model_path(), workdir, interface="udp_multicast",
+                               channel=GROUP)
+    c, sf = cfg.controller, cfg.safety
+    opts = "\n".join(f"{k} = {json.dumps(v)}" for k, v in cfg.reference.options.items())
+    text = f"""
+rate_hz = {cfg.rate_hz}
+realtime = {str(realtime).lower()}
+[bus]
+interface = "udp_multicast"
+channel = "{GROUP}"
+[actuator]
+profile = "{cfg.actuator.profile}"
+motor_id = {cfg.actuator.motor_id or MOTOR_ID}
+firmware_timeout_s = {firmware_timeout_s}
+[sensors]
+interaction = "{cfg.sensors.interaction}"
+foot = "{cfg.sensors.foot}"
+imu = "{cfg.sensors.imu}"
+[guard]
+enabled = {str(guard).lower()}
+missed_periods = {MISSED}
+[reference]
+generator = "codmp"
+model = "{cfg.reference.model}"
+[reference.options]
+{opts}
+[model]
+urdf = "{cfg.model.urdf}"
+[controller]
+kp = {c.kp[0]}
+kd = {c.kd[0]}
+solver = "closed_form"
+[safety]
+interaction_max_nm = {sf.interaction_max_nm[0]}
+imu_timeout_s = {sf.imu_timeout_s}
+"""
+    path = workdir / "exo.toml"
+    path.write_text(text)
+    return path
+
+
+def _subreaper() -> None:
+    """Orphans (the guardian, once ``run`` is killed) are re-parented to us: we read their
+    exit status."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
+
+
+def _reap(known: set[int]) -> dict[int, int]:
+    out = {}
+    while True:
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return out
+        if pid == 0:
+            return out
+        if pid not in known:
+            out[pid] = os.waitstatus_to_exitcode(status)
+
+
+class Observer:
+    def __init__(self) -> None:
+        self.bus = can.Bus(interface="udp_multicast", channel=GROUP)
+        self.frames: list[tuple[float, int, bytes]] = []
+
+    def drain(self, until: float) -> None:
+        while time.monotonic() < until:
+            m = self.bus.recv(timeout=0.005)
+            if m is not None:
+                self.frames.append((m.timestamp, m.arbitration_id, bytes(m.data)))
+
+    def commands(self) -> list[tuple[float, float]]:
+        return [(t, cmd_torque(d)) for t, i, d in self.frames
+                if i == MOTOR_ID and len(d) == 8 and d[:7] != b"\xff" * 7]
+
+
+def _exits(obs: Observer) -> list[dict[str, float]]:
+    """Every "exit motor mode" frame on the bus: when, and the silence since the command
+    before it (the guardian may send only after MISSED periods of it)."""
+    cmds = [t for t, _ in obs.commands()]
+    out = []
+    for t, i, d in obs.frames:
+        if i == MOTOR_ID and d == EXIT:
+            before = [c for c in cmds if c < t]
+            out.append({"t": t, "gap_ms": (t - before[-1]) * 1e3 if before else math.inf})
+    return out
+
+
+def _zero_latency_ms(obs: Observer, after: float, t_cmd: float) -> float | None:
+    """First reply showing zero torque after ``after``, in ms past t_cmd + MISSED periods."""
+    for t, i, d in obs.frames:
+        if i == 0 and len(d) >= 6 and d[0] == MOTOR_ID and t > after \
+                and abs(reply_torque(d)) <= 0.1:
+            return (t - (t_cmd + MISSED * PERIOD_S)) * 1e3
+    return None
+
+
+def _guard_rc(known: set[int], timeout_s: float) -> int | None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        done = _reap(known)
+        if done:
+            return next(iter(done.values()))
+        time.sleep(0.02)
+    return None
+
+
+def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
+             mode: str, known: set[int]) -> dict[str, Any]:
+    """Start run, SIGKILL it mid-stride (or let it end, mode clean), report what the bus
+    showed. ``live_trip``: the guardian stopped a controller that was still alive but had
+    stopped commanding for longer than the deadline (a stall of its own)."""
+    obs.frames.clear()
+    with open(log, "w") as err:
+        run = subprocess.Popen(argv_run, stdout=subprocess.DEVNULL, stderr=err)
+    known.add(run.pid)
+    kill_after = 2.0 + rng.uniform(0.0, 1.0)  # past the 1 s soft start: mid-stride
+    out: dict[str, Any] = {"mode": mode, "live_trip": False}
+    end = time.monotonic() + 40.0
+    while True:
+        obs.drain(time.monotonic() + 0.01)
+        cmds = obs.commands()
+        if cmds and cmds[-1][0] - cmds[0][0] >= kill_after and abs(cmds[-1][1]) > 1.0:
+            break
+        if run.poll() is not None or time.monotonic() > end:
+            if run.poll() is None:
+                run.kill()
+            run.wait()
+            obs.drain(time.monotonic() + 0.1)
+            text = log.read_text()
+            if "the bus guardian exited" not in text:
+                out["error"] = f"run ended ({run.returncode}) before a kill: {text[-1500:]}"
+                return out
+            out["live_trip"] = True
+            break
+    if out["live_trip"]:
+        pass
+    elif mode == "clean":
+        while run.poll() is None and time.monotonic() < end + 20.0:
+            obs.drain(time.monotonic() + 0.01)
+        out["run_rc"] = run.wait(timeout=10)
+        obs.drain(time.monotonic() + 0.3)
+    else:
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+        obs.drain(time.monotonic() + 0.3)
+    cmds = obs.commands()
+    exits = _exits(obs)
+    out["commands"] = len(cmds)
+    out["exit_frames"] = len(exits)
+    # the first exit frame of the session: how long the command frames had stopped
+    out["gap_before_first_exit_ms"] = exits[0]["gap_ms"] if exits else None
+    first_exit = exits[0]["t"] if exits else None
+    if first_exit is not None:
+        t_cmd = max(t for t, _ in cmds if t < first_exit)
+        out["last_command_torque_nm"] = next(tau for t, tau in cmds if t == t_cmd)
+        out["zero_after_deadline_ms"] = _zero_latency_ms(obs, first_exit, t_cmd)
+    elif cmds:
+        out["last_command_torque_nm"] = cmds[-1][1]
+    if mode in ("none", "watchdog") and cmds:
+        t_last = cmds[-1][0]
+        # ask for the state without commanding: "enter motor mode" again [M p.48]; our own
+        # frame comes back (udp_multicast) stamped on the same clock as the others
+        late: list[tuple[float, float]] = []
+        for _ in range(5):
+            obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=ENTER,
+                                     is_extended_id=False))
+            obs.drain(time.monotonic() + 0.1)
+            asked = [t for t, i, d in obs.frames if i == MOTOR_ID and d == ENTER]
+            late = [(t, reply_torque(d)) for t, i, d in obs.frames
+                    if asked and i == 0 and len(d) >= 6 and d[0] == MOTOR_ID and t > asked[0]]
+            if late:
+                break
+        out["silence_s"] = late[0][0] - t_last if late else None
+        out["torque_after_silence_nm"] = late[0][1] if late else None
+        obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=EXIT, is_extended_id=False))
+        obs.drain(time.monotonic() + 0.05)
+    out["guard_rc"] = _guard_rc(known, 10.0) if mode in ("guard", "clean") else None
+    text = log.read_text().replace("\r", "\n")  # run's status line ends in \r, not \n
+    out["log"] = [ln[ln.index("guard:"):] if "guard:" in ln else ln
+                  for ln in text.splitlines() if "guard:" in ln or ln.startswith("warning:")]
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("mode", choices=("guard", "none", "watchdog", "clean"))
+    ap.add_argument("--kills", type=int, default=1)
+    ap.add_argument("--workdir", required=True)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-realtime", dest="realtime", action="store_false",
+                    help="no SCHED_FIFO (default: run and the guardian at their config's "
+                    "priority, sim leg just below, so the shared machine's load cannot starve "
+                    "the three)")
+    args = ap.parse_args()
+    from exo_codmp.hw.bus import in_private_netns
+
+    if not in_private_netns():
+        print(json.dumps({"error": "not in a loopback-only network namespace"}))
+        return 3
+    _subreaper()
+    if args.realtime and hasattr(os, "sched_setscheduler"):
+        try:  # the observer must not lose frames to the machine's load (below sim leg)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
+        except OSError:
+            pass
+    work = Path(args.workdir)
+    fw = 0.025 if args.mode == "watchdog" else 0.0
+    cfg = write_config(work, guard=args.mode in ("guard", "clean"), firmware_timeout_s=fw,
+                       realtime=args.realtime)
+    py = sys.executable
+    chrt = ["chrt", "-f", "40"] if args.realtime and shutil.which("chrt") else []
+    leg = subprocess.Popen([*chrt, py, "-m", "exo_codmp", "sim", "leg", "nominal", "--interface",
+                            "udp_multicast", "--channel", GROUP, "--duration", "900",
+                            "--firmware-timeout", str(fw)],
+                           stdout=subprocess.DEVNULL, stderr=open(work / "leg.log", "w"))
+    known = {leg.pid}
+    obs = Observer()
+    t_end = time.monotonic() + 60.0
+    while time.monotonic() < t_end and not any(i not in (0, MOTOR_ID) for _, i, _ in obs.frames):
+        obs.drain(time.monotonic() + 0.05)  # sim leg is up once its sensors stream
+    rng = random.Random(args.seed)
+    argv_run = [py, "-m", "exo_codmp", "run", "--config", str(cfg)]
+    if args.mode == "clean":
+        argv_run += ["--duration", "4"]
+    kills = []
+    try:
+        for k in range(args.kills):
+            kills.append(one_kill(obs, argv_run, work / f"run{k}.log", rng, args.mode, known))
+    finally:
+        leg.send_signal(signal.SIGTERM)
+        try:
+            leg.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            leg.kill()
+        obs.bus.shutdown()
+    print(json.dumps({"kills": kills}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
