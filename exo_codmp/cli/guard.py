@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 from contextlib import nullcontext
 from typing import Any
 
@@ -67,6 +68,10 @@ def run_guard(args: argparse.Namespace) -> int:
                          f"{cfg.bus.interface or 'the configured bus'}: exit motor mode after "
                          f"{cfg.guard.missed_periods:g} periods "
                          f"({guardian.deadline_s * 1e3:.1f} ms) without a command frame")
-            return guardian.run()
+            rc = guardian.run()
+        # what follows must not be cut short by a SIGTERM (run's stop) landing in the
+        # interpreter's exit, after Python has put the default handlers back
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+        return rc
     finally:
         node.close()

@@ -122,11 +122,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         rc = _drive(args, cfg, guard)
     finally:
-        grc = None if guard is None else guard.stop()
-    if grc not in (None, 0):
-        print(f"the bus guardian (pid {guard.pid if guard else '?'}) "
-              + ("is still running" if grc == -1 else
-                 f"stopped the actuator (exit status {grc}): see its 'guard:' lines"),
+        grc = 0 if guard is None else guard.stop()
+    if grc != 0 and guard is not None:
+        from exo_codmp.runtime.guard import EXIT_NOT_ACKNOWLEDGED, EXIT_TRIPPED
+
+        what = {None: "is still running (it was watching commands)",
+                EXIT_TRIPPED: "stopped the actuator (exit status 3)",
+                EXIT_NOT_ACKNOWLEDGED: "sent exit motor mode, NOT acknowledged (exit status 4)"
+                }.get(grc, f"ended with exit status {grc}")
+        print(f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines",
               file=sys.stderr)
         return 1
     return rc

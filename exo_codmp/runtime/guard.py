@@ -328,13 +328,13 @@ class GuardianProcess:
     def poll(self) -> int | None:
         return self.proc.poll()
 
-    def stop(self, timeout_s: float = 2.0) -> int:
-        """SIGTERM (it exits at once when the controller left motor mode); its exit status."""
+    def stop(self, timeout_s: float = 2.0) -> int | None:
+        """SIGTERM (it exits at once when the controller left motor mode); its exit status
+        (negative: killed by that signal), None if it is still running (left watching)."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
                 return self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                pass  # still armed: commands were pending; leave it watching, it is harmless
-            return -1
+                return None  # still armed: commands were pending; it keeps watching
         return int(self.proc.returncode)

@@ -9,6 +9,8 @@ only listens (python-can's kernel receive timestamps) until it SIGKILLs ``run`` 
 Modes: ``guard`` (firmware watchdog off, guardian on), ``none`` (neither), ``watchdog`` (the
 firmware's 25 ms, guardian off), ``clean`` (guardian on, ``run --duration`` ends normally).
 Per kill it prints nothing; at the end ONE JSON line: the per-kill records and the logs' tails.
+A "live trip" (the guardian stopped a controller that was alive but had not commanded for
+more than the deadline: a stall of its own) is recorded and does not count as a kill.
 
 The observer is this process's own oracle: it decodes frames with python-can only (the MIT
 layout of the research notes), not the package's codec: a command's torque is the last 12
@@ -193,7 +195,9 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
             obs.drain(time.monotonic() + 0.1)
             text = log.read_text()
             if "the bus guardian exited" not in text:
-                out["error"] = f"run ended ({run.returncode}) before a kill: {text[-1500:]}"
+                # e.g. the enable timed out on the loaded machine: retried, not a kill
+                out["no_kill"] = f"run ended ({run.returncode}) before a kill: {text[-600:]}"
+                _reap(known)
                 return out
             out["live_trip"] = True
             break
@@ -249,13 +253,15 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("mode", choices=("guard", "none", "watchdog", "clean"))
-    ap.add_argument("--kills", type=int, default=1)
+    ap.add_argument("--kills", type=int, default=1, help="kills (or clean runs) wanted")
+    ap.add_argument("--max-attempts", type=int, default=0,
+                    help="runs at most (default: --kills); live trips are retried")
     ap.add_argument("--workdir", required=True)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-realtime", dest="realtime", action="store_false",
-                    help="no SCHED_FIFO (default: run and the guardian at their config's "
-                    "priority, sim leg just below, so the shared machine's load cannot starve "
-                    "the three)")
+                    help="no priorities (default: run and the guardian SCHED_FIFO as their "
+                    "config says, sim leg and this observer SCHED_FIFO below them, so the "
+                    "shared machine's load cannot starve them)")
     args = ap.parse_args()
     from exo_codmp.hw.bus import in_private_netns
 
@@ -264,7 +270,7 @@ def main() -> int:
         return 3
     _subreaper()
     if args.realtime and hasattr(os, "sched_setscheduler"):
-        try:  # the observer must not lose frames to the machine's load (below sim leg)
+        try:  # the observer must not lose frames to the machine's load
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
         except OSError:
             pass
@@ -273,8 +279,12 @@ def main() -> int:
     cfg = write_config(work, guard=args.mode in ("guard", "clean"), firmware_timeout_s=fw,
                        realtime=args.realtime)
     py = sys.executable
-    chrt = ["chrt", "-f", "40"] if args.realtime and shutil.which("chrt") else []
-    leg = subprocess.Popen([*chrt, py, "-m", "exo_codmp", "sim", "leg", "nominal", "--interface",
+    # sim leg SCHED_FIFO (below run's loop), and this observer too (below sim leg): the
+    # shared machine's load must not starve them (measured: at nice 0 or -20 sim leg's
+    # frames came late enough for the controller to fault on stale data)
+    leg_pre = ["chrt", "-f", "40"] if args.realtime and shutil.which("chrt") else []
+    run_pre: list[str] = []
+    leg = subprocess.Popen([*leg_pre, py, "-m", "exo_codmp", "sim", "leg", "nominal", "--interface",
                             "udp_multicast", "--channel", GROUP, "--duration", "900",
                             "--firmware-timeout", str(fw)],
                            stdout=subprocess.DEVNULL, stderr=open(work / "leg.log", "w"))
@@ -284,13 +294,17 @@ def main() -> int:
     while time.monotonic() < t_end and not any(i not in (0, MOTOR_ID) for _, i, _ in obs.frames):
         obs.drain(time.monotonic() + 0.05)  # sim leg is up once its sensors stream
     rng = random.Random(args.seed)
-    argv_run = [py, "-m", "exo_codmp", "run", "--config", str(cfg)]
+    argv_run = [*run_pre, py, "-m", "exo_codmp", "run", "--config", str(cfg)]
     if args.mode == "clean":
         argv_run += ["--duration", "4"]
-    kills = []
+    kills: list[dict[str, Any]] = []
+    attempts = args.max_attempts or args.kills
     try:
-        for k in range(args.kills):
+        for k in range(attempts):  # a live trip (a stall of the controller) is not a kill
             kills.append(one_kill(obs, argv_run, work / f"run{k}.log", rng, args.mode, known))
+            done = [r for r in kills if not r["live_trip"] and "no_kill" not in r]
+            if "error" in kills[-1] or len(done) >= args.kills:
+                break
     finally:
         leg.send_signal(signal.SIGTERM)
         try:

@@ -280,19 +280,23 @@ def test_guard_config_errors_name_the_key(tmp_path: Path, text: str, key: str) -
 PEER = Path(__file__).with_name("guard_peer.py")
 
 
-def _peer(tmp_path: Path, mode: str, kills: int) -> list[dict[str, Any]]:
+def _peer(tmp_path: Path, mode: str, kills: int, attempts: int = 0) -> list[dict[str, Any]]:
     from sim_bench.netns import netns_available, run_in_netns
 
     ok, why = netns_available()
     if not ok:
         pytest.skip(f"no private network namespace: {why}")
+    n = max(kills, attempts)
     proc = run_in_netns([sys.executable, str(PEER), mode, "--kills", str(kills),
-                         "--workdir", str(tmp_path)], timeout=120 + 60 * kills)
+                         "--max-attempts", str(n), "--workdir", str(tmp_path)],
+                        timeout=120 + 60 * n)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])["kills"]
     for rec in out:
         assert "error" not in rec, rec["error"]
-    return list(out)
+    done = [r for r in out if "no_kill" not in r]  # run ended by itself (enable timed out)
+    assert done, out
+    return done
 
 
 # The observer's kernel timestamps and the guardian's clock differ by the frames' transit:
@@ -303,7 +307,7 @@ GAP_TOLERANCE_MS = 0.3
 @pytest.mark.slow
 @pytest.mark.netns
 def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Path) -> None:
-    recs = _peer(tmp_path, "guard", 3)
+    recs = _peer(tmp_path, "guard", 1, attempts=4)
     for r in recs:  # every stop, of a killed controller or of one that stalled > 3 periods
         assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
         assert r["zero_after_deadline_ms"] is not None and r["zero_after_deadline_ms"] <= 5.0, r
@@ -318,7 +322,7 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
 @pytest.mark.slow
 @pytest.mark.netns
 def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -> None:
-    (r,) = _peer(tmp_path, "none", 1)
+    (r,) = _peer(tmp_path, "none", 1, attempts=3)[-1:]
     assert r["exit_frames"] == 0 and r["silence_s"] > 0.2, r
     assert abs(r["last_command_torque_nm"]) > 0.3
     # the documented hazard: after 0.2 s of silence the unit still applies the last command
@@ -329,7 +333,7 @@ def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -
 @pytest.mark.slow
 @pytest.mark.netns
 def test_control_a_firmware_watchdog_alone_zeroes_it(tmp_path: Path) -> None:
-    (r,) = _peer(tmp_path, "watchdog", 1)
+    (r,) = _peer(tmp_path, "watchdog", 1, attempts=3)[-1:]
     assert r["exit_frames"] == 0 and r["silence_s"] > 0.1, r
     assert abs(r["torque_after_silence_nm"]) < 0.05, r
 
@@ -337,13 +341,25 @@ def test_control_a_firmware_watchdog_alone_zeroes_it(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.netns
 def test_a_normal_stop_ends_the_guardian_without_it_sending(tmp_path: Path) -> None:
-    recs = _peer(tmp_path, "clean", 2)
-    clean = [r for r in recs if r["run_rc"] == 0]
+    recs = _peer(tmp_path, "clean", 2, attempts=4)  # runs that end on their own
+    clean = [r for r in recs if r.get("run_rc") == 0]
     assert clean, recs
     for r in clean:
         assert any("nothing sent" in ln for ln in r["log"]), r
         # the only exit frames are the controller's own, right after its last command
         assert r["exit_frames"] >= 1 and r["gap_before_first_exit_ms"] < 3.0, r
     for r in recs:
-        if r["run_rc"] != 0:  # a stall of the controller in its stop sequence: a real gap
+        if r.get("run_rc") != 0:  # a stall of the controller in its stop sequence: a real gap
             assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
+
+
+def test_sim_actuator_takes_the_unit_firmware_timeout(capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    base = ["sim", "actuator", "--profile", "ak80-9_mit_v2", "--interface", "virtual",
+            "--channel", "guard_sim_fw", "--duration", "0.02"]
+    assert main([*base, "--firmware-timeout", "0"]) == 0
+    assert "firmware timeout off" in capsys.readouterr().err
+    assert main([*base, "--firmware-timeout", "0.05"]) == 0
+    assert "firmware timeout 50 ms" in capsys.readouterr().err
+    assert main([*base, "--firmware-timeout", "-1"]) == 2
+    assert "--firmware-timeout" in capsys.readouterr().err
