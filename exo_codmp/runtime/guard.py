@@ -197,7 +197,12 @@ class BusGuardian:
             self.node.poll(now)
             late = [t for t in self.taps if t.watch.expired(now)]
             if late:
-                return self.trip(now, late)
+                # a last look, so that a command that came while deciding cancels the stop
+                # (it is stamped later than ``now``: the watch is no longer expired)
+                self.node.poll(self.clock())
+                if all(t.watch.expired(now) for t in late):
+                    return self.trip(now, late)
+                self.say("commands resumed just at the deadline: nothing sent")
             armed = any(t.watch.armed for t in self.taps)
             if self.stop_requested > 1 or (self.stop_requested and not armed):
                 self.say("stopping: " + ("the controller had stopped commanding (no motor "
@@ -216,11 +221,10 @@ class BusGuardian:
         """Stop every guarded actuator: exit motor mode, every 2 periods, until each reply shows
         zero torque or GIVE_UP_S passes."""
         n = self.deadline_s / self.period_s
-        for tap in late:
-            w = tap.watch
-            self.say(f"no command frame to {tap.name} for {(now_s - w.last_command_s) * 1e3:.1f}"
-                     f" ms (limit {self.deadline_s * 1e3:.1f} ms = {n:g} periods) after "
-                     f"{w.commands} commands: the controller is gone; sending exit motor mode")
+        why = [f"no command frame to {tap.name} for "
+               f"{(now_s - tap.watch.last_command_s) * 1e3:.1f} ms (limit "
+               f"{self.deadline_s * 1e3:.1f} ms = {n:g} periods) after {tap.watch.commands} "
+               "commands: the controller is gone; sending exit motor mode" for tap in late]
         for tap in self.taps:
             tap.tripped = True
         t_first = now_s
@@ -237,6 +241,9 @@ class BusGuardian:
                     except Exception as err:  # a failing bus: keep trying until GIVE_UP_S
                         self.say(f"sending exit motor mode failed: {err}")
                         pending[i] = t
+            for line in why:  # logged after the first frames are out, not before
+                self.say(line)
+            why = []
             self.sleep(self.period_s)
             t = self.clock()
             try:

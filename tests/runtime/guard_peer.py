@@ -4,7 +4,8 @@ benchmarks/guard.py start it through ``sim_bench.netns.run_in_netns``).
 Three kinds of process on one udp_multicast bus: ``exo-codmp sim leg nominal`` (the emulated
 actuator and sensors, firmware watchdog as ``--firmware-timeout``), ``exo-codmp run`` (the
 controller; it starts the bus guardian unless the mode is ``none``) and this observer, which
-only listens (python-can's kernel receive timestamps) until it SIGKILLs ``run`` mid-stride.
+only listens (its own multicast socket, kernel receive timestamps) until it SIGKILLs ``run``
+mid-stride.
 
 Modes: ``guard`` (firmware watchdog off, guardian on), ``none`` (neither), ``watchdog`` (the
 firmware's 25 ms, guardian off), ``clean`` (guardian on, ``run --duration`` ends normally).
@@ -25,8 +26,11 @@ import json
 import math
 import os
 import random
+import select
 import shutil
 import signal
+import socket
+import struct
 import subprocess
 import sys
 import time
@@ -36,6 +40,7 @@ from typing import Any
 import can
 
 GROUP = "239.74.163.11"
+UDP_PORT = 43113  # python-can udp_multicast's default port
 T_RANGE = (-18.0, 18.0)  # ak80-9_mit_v2 [M p.50]
 MOTOR_ID = 1
 EXIT = bytes.fromhex("FFFFFFFFFFFFFFFD")
@@ -58,7 +63,7 @@ def reply_torque(data: bytes) -> float:
 
 
 def write_config(workdir: Path, *, guard: bool, firmware_timeout_s: float,
-                 realtime: bool) -> Path:
+                 realtime: bool, missed: float = MISSED) -> Path:
     from sim_bench.cli_bench import bench_runtime_config, default_model_path
     from sim_bench.scenario import load_scenario
 
@@ -83,7 +88,7 @@ foot = "{cfg.sensors.foot}"
 imu = "{cfg.sensors.imu}"
 [guard]
 enabled = {str(guard).lower()}
-missed_periods = {MISSED}
+missed_periods = {missed}
 [reference]
 generator = "codmp"
 model = "{cfg.reference.model}"
@@ -125,19 +130,56 @@ def _reap(known: set[int]) -> dict[int, int]:
 
 
 class Observer:
+    """A plain multicast socket on python-can's udp_multicast group and port, with a 4 MB
+    receive buffer (python-can's bus keeps the kernel default, which a busy observer can
+    overflow) and kernel receive timestamps (SO_TIMESTAMPNS, CLOCK_REALTIME: one clock for
+    every frame). Records are python-can's msgpack dicts; sending uses python-can's bus."""
+
     def __init__(self) -> None:
+        import msgpack
+
+        self._unpack = msgpack.unpackb
         self.bus = can.Bus(interface="udp_multicast", channel=GROUP)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        sock.setsockopt(socket.SOL_SOCKET, 35, 1)  # SO_TIMESTAMPNS
+        sock.bind(("", UDP_PORT))
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                        socket.inet_aton(GROUP) + struct.pack("@I", socket.INADDR_ANY))
+        self.sock = sock
         self.frames: list[tuple[float, int, bytes]] = []
 
     def drain(self, until: float) -> None:
-        while time.monotonic() < until:
-            m = self.bus.recv(timeout=0.005)
-            if m is not None:
-                self.frames.append((m.timestamp, m.arbitration_id, bytes(m.data)))
+        while True:
+            left = until - time.monotonic()
+            if left <= 0:
+                return
+            ready, _, _ = select.select([self.sock], [], [], left)
+            if not ready:
+                continue
+            data, anc, _, _ = self.sock.recvmsg(4096, 64)
+            t = math.nan
+            for level, kind, raw in anc:
+                if level == socket.SOL_SOCKET and kind == 35:
+                    sec, nsec = struct.unpack("@ll", raw[:16])
+                    t = sec + nsec * 1e-9
+            rec = self._unpack(data, raw=False)
+            self.frames.append((t, int(rec["arbitration_id"]), bytes(rec["data"])))
+
+    def shutdown(self) -> None:
+        self.sock.close()
+        self.bus.shutdown()
 
     def commands(self) -> list[tuple[float, float]]:
         return [(t, cmd_torque(d)) for t, i, d in self.frames
                 if i == MOTOR_ID and len(d) == 8 and d[:7] != b"\xff" * 7]
+
+
+#: A command sent while the guardian's exit frame is already on its way cannot be helped by
+#: any listener: commands this close before an exit frame are concurrent, not "before" it.
+CONCURRENT_S = 0.1e-3
 
 
 def _exits(obs: Observer) -> list[dict[str, float]]:
@@ -147,7 +189,7 @@ def _exits(obs: Observer) -> list[dict[str, float]]:
     out = []
     for t, i, d in obs.frames:
         if i == MOTOR_ID and d == EXIT:
-            before = [c for c in cmds if c < t]
+            before = [c for c in cmds if c < t - CONCURRENT_S]
             out.append({"t": t, "gap_ms": (t - before[-1]) * 1e3 if before else math.inf})
     return out
 
@@ -234,7 +276,7 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
             obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=ENTER,
                                      is_extended_id=False))
             obs.drain(time.monotonic() + 0.1)
-            asked = [t for t, i, d in obs.frames if i == MOTOR_ID and d == ENTER]
+            asked = [t for t, i, d in obs.frames if i == MOTOR_ID and d == ENTER and t > t_last]
             late = [(t, reply_torque(d)) for t, i, d in obs.frames
                     if asked and i == 0 and len(d) >= 6 and d[0] == MOTOR_ID and t > asked[0]]
             if late:
@@ -258,6 +300,8 @@ def main() -> int:
                     help="runs at most (default: --kills); live trips are retried")
     ap.add_argument("--workdir", required=True)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--missed-periods", type=float, default=MISSED,
+                    help="[guard] missed_periods (the latency is always reported against 3)")
     ap.add_argument("--no-realtime", dest="realtime", action="store_false",
                     help="no priorities (default: run and the guardian SCHED_FIFO as their "
                     "config says, sim leg and this observer SCHED_FIFO below them, so the "
@@ -277,7 +321,7 @@ def main() -> int:
     work = Path(args.workdir)
     fw = 0.025 if args.mode == "watchdog" else 0.0
     cfg = write_config(work, guard=args.mode in ("guard", "clean"), firmware_timeout_s=fw,
-                       realtime=args.realtime)
+                       realtime=args.realtime, missed=args.missed_periods)
     py = sys.executable
     # sim leg SCHED_FIFO (below run's loop), and this observer too (below sim leg): the
     # shared machine's load must not starve them (measured: at nice 0 or -20 sim leg's
@@ -311,7 +355,7 @@ def main() -> int:
             leg.wait(timeout=10)
         except subprocess.TimeoutExpired:
             leg.kill()
-        obs.bus.shutdown()
+        obs.shutdown()
     print(json.dumps({"kills": kills}))
     return 0
 
