@@ -19,8 +19,9 @@ When it never sends: a watch is armed by a command frame and disarmed by the con
 "exit motor mode" (its clean stop) or "enter motor mode" (an enable sequence, which waits for
 a reply before commanding; the firmware enters motor mode with zero setpoints). While armed, it
 sends only after ``missed_periods`` periods without any command frame. It wakes once per control
-period and stamps the frames it then takes off the socket with that time: a guardian that was
-itself descheduled sees a queued command as fresh, never as late (no false stop), and it
+period and stamps the commands it then takes off the socket with the time read AFTER taking
+them: a guardian that was itself descheduled (even between reading the clock and reading the
+socket) sees a queued command as fresh, never as late (no false stop), and it
 notices a real stop at most one period (plus its wake-up's lateness) after the deadline. Until
 the first command frame it looks every 10 ms (a controller dying within 10 ms of its first
 command is stopped up to that much later).
@@ -177,14 +178,27 @@ class BusGuardian:
             pass
 
     # -- the loop ----------------------------------------------------------------------
+    def _drain(self) -> float:
+        """Take every waiting frame off the bus; return the time AFTER it, which is also the
+        stamp of the commands just taken: a clock read before the drain could be older than a
+        frame that arrived while this process was descheduled in between."""
+        before = [t.watch.commands for t in self.taps]
+        self.node.poll(self.clock())
+        after = self.clock()
+        for tap, n in zip(self.taps, before, strict=True):
+            if tap.watch.commands != n and tap.watch.armed:
+                tap.watch.last_command_s = after
+        return after
+
     def run(self) -> int:
         """Watch until a trip (returns EXIT_TRIPPED / EXIT_NOT_ACKNOWLEDGED) or a clean stop
         (returns 0).
 
         One wake-up per control period while armed (every ``_IDLE_WAIT_S`` otherwise): sleep,
-        then drain what the socket holds, every frame stamped with the drain time. A stamp is
-        never earlier than the frame's arrival, so a trip means a real gap longer than the
-        deadline; it comes at most one period (plus the wake-up's lateness) after it.
+        then drain what the socket holds, the commands stamped with the time read after the
+        drain. A stamp is never earlier than the frame's arrival, so a trip means a real gap
+        longer than the deadline; it comes at most one period (plus the wake-up's lateness)
+        after it.
         """
         next_parent_check = -math.inf
         period = self.period_s
@@ -193,13 +207,12 @@ class BusGuardian:
             due = min(t.watch.due_s(now) for t in self.taps)
             # at least 50 us: at the deadline itself ``expired`` needs time to pass
             self.sleep(min(max(due, 50e-6), period) if due < math.inf else _IDLE_WAIT_S)
-            now = self.clock()
-            self.node.poll(now)
+            now = self._drain()
             late = [t for t in self.taps if t.watch.expired(now)]
             if late:
                 # a last look, so that a command that came while deciding cancels the stop
                 # (it is stamped later than ``now``: the watch is no longer expired)
-                self.node.poll(self.clock())
+                self._drain()
                 if all(t.watch.expired(now) for t in late):
                     return self.trip(now, late)
                 self.say("commands resumed just at the deadline: nothing sent")
