@@ -62,6 +62,11 @@ realtime = true
 [bus]
 interface = "udp_multicast"
 channel = "{GROUP}"
+[actuator]
+firmware_timeout_s = 0.025
+[guard]
+# the guardian has its own benchmark (benchmarks/guard.py); this one counts start-up latches
+enabled = false
 [reference]
 generator = "codmp"
 model = "{default_model_path()}"
@@ -265,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.inside:
         return inside(args)
     sys.path.insert(0, str(ROOT))
-    from sim_bench.netns import NETNS_ENV_FLAG, netns_available, netns_command
+    from sim_bench.netns import netns_available, netns_command
 
     ok, why = netns_available()
     if not ok:
@@ -275,8 +280,7 @@ def main(argv: list[str] | None = None) -> int:
              "--starts", str(args.starts), "--duration", str(args.duration),
              "--load-procs", str(args.load_procs)] + (["--no-load"] if args.no_load else []) + (
                  ["--keep", str(Path(args.keep).resolve())] if args.keep else [])
-    env = dict(os.environ, **{NETNS_ENV_FLAG: "1"})
-    return subprocess.run(netns_command(argv2), env=env, check=False).returncode
+    return subprocess.run(netns_command(argv2), check=False).returncode
 
 
 if __name__ == "__main__":

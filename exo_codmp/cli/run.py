@@ -15,7 +15,14 @@ Exit status (:mod:`exo_codmp.cli.exit_codes`, the table in docs/runtime.md): 0 t
 ran to ``--duration`` with no fault latched; 3 enable failed (a device did not answer within
 ``enable.timeout_s``; the last line names it); 4 a fault latched during the session (the last
 line names the first ones and when, in s from the start); 5 ``--check`` failed; 130/143 a
-clean stop on SIGINT/SIGTERM with no fault; 2 a bad argument or configuration.
+clean stop on SIGINT/SIGTERM with no fault; 2 a bad argument or configuration; 1 the bus
+guardian stopped the actuator while this process was alive (it names why on its 'guard:' lines).
+
+The config must state the unit's firmware CAN timeout (``[actuator] firmware_timeout_s``; a
+one-line error, exit 2, otherwise); 0 (off) or above 100 ms prints a warning and runs. Without
+``--check``, ``run`` starts the bus guardian (``exo-codmp guard``, :mod:`exo_codmp.runtime.guard`)
+as a separate process in its own session before enabling the motor and stops it (SIGTERM) after
+its own stop sequence; ``[guard] enabled = false`` opts out.
 """
 
 from __future__ import annotations
@@ -122,14 +129,8 @@ def check(cfg: Any, *, listen_s: float = 0.5, bus: Any = None, out: Any = None,
 
 
 def run(args: argparse.Namespace) -> int:
-    import signal
-    import threading
-
-    from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.config import load_runtime_config
-    from exo_codmp.runtime.controller import ExoController, RecoveryConfig
-    from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.recorder import write_session
+    from exo_codmp.runtime.guard import firmware_timeout_warning
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
@@ -137,13 +138,70 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"must be a number of seconds in (0, 3600], got {args.listen}",
                          key="--listen")
     cfg = load_runtime_config(args.config)
+    warning = firmware_timeout_warning(cfg)  # InputError when the config does not state it
+    if warning is not None:
+        print(warning, file=sys.stderr)
     if args.check:
         return check(cfg, listen_s=args.listen)
     from exo_codmp.output_contract import claim_output
 
     record = None if args.record is None else claim_output(
         args.record, command="run", force=args.force)  # refused before the motor is enabled
+    guard = _start_guardian(cfg, args.config)
+    try:
+        rc = _drive(args, cfg, guard, record)
+    finally:
+        grc = 0 if guard is None else guard.stop()
+    if grc != 0 and guard is not None:
+        from exo_codmp.runtime.guard import EXIT_NOT_ACKNOWLEDGED, EXIT_TRIPPED
+
+        what = {None: "is still running (it was watching commands)",
+                EXIT_TRIPPED: "stopped the actuator (exit status 3)",
+                EXIT_NOT_ACKNOWLEDGED: "sent exit motor mode, NOT acknowledged (exit status 4)"
+                }.get(grc, f"ended with exit status {grc}")
+        return finish("run", ExitCode.FAILURE,
+                      f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines",
+                      stopped=True)
+    return rc
+
+
+def _start_guardian(cfg: Any, config_path: str) -> Any:
+    """The bus guardian beside this process (docs/deploying.md), or None when ``[guard]
+    enabled = false`` or the bus is python-can's in-process ``virtual`` one."""
+    import can
+
+    from exo_codmp.runtime.guard import GuardianProcess
+
+    if not cfg.guard.enabled:
+        print("guard: not started ([guard] enabled = false)", file=sys.stderr)
+        return None
+    try:
+        interface = can.util.load_config(config=cfg.bus.kwargs()).get("interface")
+    except (can.CanInterfaceNotImplementedError, ValueError):
+        interface = None  # ExoController.from_config reports it
+    if interface == "virtual":
+        print("guard: not started: python-can's virtual bus does not cross processes",
+              file=sys.stderr)
+        return None
+    return GuardianProcess(config_path)
+
+
+def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
+    import signal
+    import threading
+
+    from exo_codmp.runtime.clock import MonotonicClock
+    from exo_codmp.runtime.controller import ExoController, RecoveryConfig
+    from exo_codmp.runtime.loop import FixedRateLoop
+    from exo_codmp.runtime.recorder import write_session
+
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
+    if guard is not None:
+        try:
+            guard.wait_ready()
+        except BaseException:
+            ctl.close()
+            raise
     clock = MonotonicClock()
     period = cfg.dt_s
     reset_requested = threading.Event()
@@ -158,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
                 ctl.start(t_s)
         if ctl.enable_failed is not None:
             loop.request_stop(f"enable failed: {ctl.enable_failed}")
+        if guard is not None and ctl.counters.ticks % 100 == 0 and guard.poll() is not None:
+            loop.request_stop(f"the bus guardian exited (status {guard.poll()})")
         if ctl.counters.ticks % status_every == 0:
             tau = ctl.last_tau_nm
             print(f"\r{t_s - t0:8.1f} s  {ctl.state:<9}  tau {tau:+7.3f} N·m  faults "

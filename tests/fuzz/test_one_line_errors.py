@@ -42,6 +42,11 @@ def model_with(tmp_path: Path, edit: Any) -> Path:
 
 def config(tmp_path: Path, reference: str = "", extra: str = "") -> Path:
     p = tmp_path / "exo.toml"
+    # run needs the unit's firmware CAN timeout stated (docs/deploying.md)
+    if "[actuator]" in extra:
+        extra = extra.replace("[actuator]\n", "[actuator]\nfirmware_timeout_s = 0.025\n", 1)
+    else:
+        extra = f"[actuator]\nfirmware_timeout_s = 0.025\n{extra}"
     p.write_text(f"""rate_hz = 1000.0
 realtime = false
 [bus]

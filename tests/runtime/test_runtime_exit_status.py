@@ -55,6 +55,8 @@ def _run_config(tmp_path: Path, channel: str) -> Path:
         [bus]
         interface = "virtual"
         channel = "{channel}"
+        [actuator]
+        firmware_timeout_s = 0.025
         [reference]
         generator = "codmp"
         model = "{default_model_path()}"
