@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -10,7 +11,6 @@ import pytest
 from control_helpers import gait, knee_plant_step
 from hypothesis import given
 from hypothesis import strategies as st
-from scipy.optimize import minimize
 
 from exo_codmp.config import ControllerConfig, OsqpConfig
 from exo_codmp.control import TrackingController, acceleration_bounds, closed_form_1dof
@@ -87,24 +87,68 @@ def test_qp_agrees_with_closed_form_over_random_states(knee_model: LegModel) -> 
     assert qp.stats.ticks == 1500 and qp.stats.solved + qp.stats.fallbacks == 1500
 
 
-def _reference_2dof(maa, e, d, ab, lo, hi, cfg):
-    """An independent solve of the 2-DoF QP (torque eliminated) with scipy's SLSQP."""
-    def cost(z):
-        x, s = z[:2], z[2:]
+def _accel_bounds(q, qd, q_min, q_max, qd_max, dt, horizon, a_max):
+    """The soft acceleration bounds of ``docs/controller.md``, written here from the formula
+    (not the package's function): velocity within ``±qd_max`` after one step, position within
+    ``[q_min, q_max]`` after the horizon, a conflict replaced by its midpoint, then ±a_max."""
+    lo, hi = (-qd_max - qd) / dt, (qd_max - qd) / dt
+    t2 = 0.5 * horizon ** 2
+    lo = max(lo, (q_min - q - qd * horizon) / t2)
+    hi = min(hi, (q_max - q - qd * horizon) / t2)
+    if lo > hi:
+        lo = hi = 0.5 * (lo + hi)
+    return float(np.clip(lo, -a_max, a_max)), float(np.clip(hi, -a_max, a_max))
+
+
+def _exact_2dof(maa, e, d, ab, lo, hi, cfg):
+    """The exact optimum of the 2-DoF tracking QP by enumeration (no iterative solver, no
+    tolerance): the optimal slack is ``s = clip(x, a_lo, a_hi) - x``, so the QP is
+    ``min_x f(x) = wq/2 |x - d|^2 + wt/2 |M x + e|^2 + ws/2 dist(x, [a_lo, a_hi])^2`` over
+    ``lo <= M x + e <= hi``. On each of the 3^2 slack regions (below, inside, above) ``f``
+    equals a strictly convex quadratic ``f_r >= f``; for each of the 3^2 torque active sets
+    (free, at lo, at hi per joint) the equality-constrained minimiser of ``f_r`` solves one
+    KKT linear system. The optimum ``x*`` is the minimiser for its own region and active set
+    (``f`` is C1 and convex), so it is among the 81 candidates, and no other primal-feasible
+    candidate has a lower ``f``: the feasible candidate of least ``f`` is ``x*``. Returns
+    ``(tau*, f)``."""
+    wq, wt, ws = cfg.w_tracking, cfg.w_torque, cfg.w_slack
+    a_lo, a_hi = ab
+
+    def f(x):
         tau = maa @ x + e
-        return 0.5 * (cfg.w_tracking * np.sum((x - d) ** 2) + cfg.w_torque * tau @ tau
-                      + cfg.w_slack * s @ s)
-    cons = [{"type": "ineq", "fun": lambda z: maa @ z[:2] + e - lo},
-            {"type": "ineq", "fun": lambda z: hi - (maa @ z[:2] + e)},
-            {"type": "ineq", "fun": lambda z: z[:2] + z[2:] - ab[0]},
-            {"type": "ineq", "fun": lambda z: ab[1] - z[:2] - z[2:]}]
-    x0 = np.linalg.solve(maa, np.clip(e, lo, hi) - e)
-    res = minimize(cost, np.concatenate([x0, np.zeros(2)]), constraints=cons, method="SLSQP",
-                   options={"ftol": 1e-14, "maxiter": 500})
-    return maa @ res.x[:2] + e
+        dist = np.maximum(a_lo - x, 0.0) + np.maximum(x - a_hi, 0.0)
+        return 0.5 * (wq * (x - d) @ (x - d) + wt * tau @ tau + ws * dist @ dist)
+
+    best, best_f = None, math.inf
+    for regions in itertools.product((-1, 0, 1), repeat=2):
+        sel = np.array([r != 0 for r in regions], dtype=float)
+        target = np.array([a_lo[i] if r < 0 else a_hi[i] for i, r in enumerate(regions)])
+        h = wq * np.eye(2) + wt * maa.T @ maa + ws * np.diag(sel)
+        g = -wq * d + wt * maa.T @ e - ws * sel * target
+        for active in itertools.product((None, "lo", "hi"), repeat=2):
+            rows = [i for i, a in enumerate(active) if a is not None]
+            c = maa[rows, :]
+            b = np.array([(lo if active[i] == "lo" else hi)[i] - e[i] for i in rows])
+            k = len(rows)
+            kkt = np.block([[h, c.T], [c, np.zeros((k, k))]])
+            x = np.linalg.solve(kkt, np.concatenate([-g, b]))[:2]
+            tau = maa @ x + e
+            scale = 1e-9 * (1.0 + np.abs(tau))
+            if np.all(tau >= lo - scale) and np.all(tau <= hi + scale):
+                fx = f(x)
+                if fx < best_f:
+                    best, best_f = np.clip(tau, lo, hi), fx
+    assert best is not None  # the box is never empty: some candidate is feasible
+    return best, f
 
 
 def test_two_actuated_joints_agree_with_an_independent_solver(hip_knee_model: LegModel) -> None:
+    """OSQP's 2-DoF solution against the exact optimum (:func:`_exact_2dof`): inside the
+    torque and rate box exactly (the controller clips), within 5e-3 N·m of the optimum's
+    torque and within 1e-5 (relative) of its cost. Independent of any solver's version and
+    tolerance: the oracle is a finite enumeration of linear systems. 5e-3 N·m is OSQP's
+    accuracy here (eps_abs = eps_rel = 1e-6 on the normalised problem); measured with OSQP 1.1.3: max
+    2.1e-5 N·m and a cost gap of at most 5.4e-7 (relative) over the 60 ticks."""
     cfg = ControllerConfig(osqp=dataclasses.replace(OsqpConfig(), max_iter=4000,
                                                      time_limit_s=1.0))
     ctrl = TrackingController(hip_knee_model, cfg)
@@ -118,15 +162,41 @@ def test_two_actuated_joints_agree_with_an_independent_solver(hip_knee_model: Le
         maa = hip_knee_model.mass_matrix(data, q).copy()
         e = hip_knee_model.nonlinear_effects(data, q, qd) - ti
         d = np.clip(qdd_ref + 100 * (q_ref - q) + 20 * (qd_ref - qd), -300, 300)
-        ab = np.array([acceleration_bounds(q[i], qd[i], -0.05, 2.0, 8.0, 1e-3, 1e-3, 300.0)
+        ab = np.array([_accel_bounds(q[i], qd[i], -0.05, 2.0, 8.0, 1e-3, 1e-3, 300.0)
                        for i in range(2)]).T
         step = 500 * 1e-3
         p = np.clip(prev, -18, 18)
         lo, hi = np.maximum(-18, p - step), np.minimum(18, p + step)
-        ref = _reference_2dof(maa, e, d, ab, lo, hi, cfg)
+        assert np.all(lo <= tau) and np.all(tau <= hi)  # feasibility, checked on its own
+        ref, f = _exact_2dof(maa, e, d, ab, lo, hi, cfg)
         np.testing.assert_allclose(tau, ref, atol=5e-3)
+        x_ctrl = np.linalg.solve(maa, tau - e)
+        x_ref = np.linalg.solve(maa, ref - e)
+        assert f(x_ctrl) - f(x_ref) <= 1e-5 * max(1.0, f(x_ref))
         checked += 1
     assert checked == 60
+
+
+def test_exact_2dof_oracle_against_a_brute_force_grid() -> None:
+    """The enumeration oracle itself, on random problems: no point of a fine feasible grid
+    has a lower cost than its optimum, and its optimum is feasible."""
+    rng = np.random.default_rng(5)
+    cfg = ControllerConfig()
+    for _ in range(20):
+        a = rng.uniform(0.05, 0.6, (2, 2))
+        maa = a @ a.T + 0.05 * np.eye(2)
+        e = rng.uniform(-10, 10, 2)
+        d = rng.uniform(-300, 300, 2)
+        ab = np.sort(rng.uniform(-300, 300, (2, 2)), axis=0)
+        p = rng.uniform(-18, 18, 2)
+        lo, hi = np.maximum(-18, p - 0.5), np.minimum(18, p + 0.5)
+        tau, f = _exact_2dof(maa, e, d, ab, lo, hi, cfg)
+        assert np.all(lo <= tau) and np.all(tau <= hi)
+        g = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], 81),
+                                 np.linspace(lo[1], hi[1], 81)), -1).reshape(-1, 2)
+        xs = np.linalg.solve(maa, (g - e).T).T
+        f_opt = f(np.linalg.solve(maa, tau - e))
+        assert min(f(x) for x in xs) >= f_opt - 1e-9 * max(1.0, abs(f_opt))
 
 
 @pytest.mark.parametrize("solver", ["osqp", "closed_form"])
