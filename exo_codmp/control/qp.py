@@ -50,6 +50,8 @@ __all__ = ["ControllerStats", "TrackingController", "acceleration_bounds", "clos
            "constant_joint_inertia"]
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+#: status of a tick whose QP data were out of range (not sent to OSQP; see QP_DATA_MAX)
+_DATA_OUT_OF_RANGE = -1000
 
 
 def closed_form_1dof(m: float, e: float, qdd_des: float, a_lo: float, a_hi: float,
@@ -195,6 +197,14 @@ class TrackingController:
     #: Target of ``M_ii a_max / tau_scale``, the coefficient of the normalised acceleration
     #: in the normalised dynamics row (see the module docstring, "Scaling").
     DYNAMICS_COUPLING = 10.0
+    #: Largest |right-hand side| of the normalised dynamics row, ``|e_i| / t_s``, that is sent
+    #: to OSQP (``e = h_a + M_am qdd_m - tau_int``: 1e6 t_s is ~4e5 N·m on the paper's leg,
+    #: ~4e4 times any actuator's limit). A larger value (an absurd interaction torque or hip
+    #: acceleration that is still finite) is not solved: the tick takes the counted fallback
+    #: with status ``qp_data_out_of_range`` and OSQP's state is left untouched. Such data
+    #: used to drive OSQP's iterates to values it never recovered from (max_iter on every
+    #: later tick).
+    QP_DATA_MAX = 1e6
 
     def __init__(self, model: LegModel, config: ControllerConfig, *,
                  solver: str | None = None) -> None:
@@ -255,6 +265,10 @@ class TrackingController:
         self._sa_l, self._st_l = self._variable_scales()
         self._kappa = config.w_tracking * max(self._sa_l) ** 2
         self._osqp: Any = None
+        #: whether OSQP failed since its last set-up (:meth:`reset` then sets it up again)
+        self._failed_since_setup = False
+        #: times OSQP was set up again after failures (:meth:`rebuild_solver`)
+        self.solver_rebuilds = 0
         if self.solver == "osqp":
             self._setup_osqp()
 
@@ -274,6 +288,7 @@ class TrackingController:
         return sa, st
 
     def _setup_osqp(self) -> None:
+        self._failed_since_setup = False
         n = self.n_act
         c = self.config
         nx = 3 * n
@@ -357,12 +372,27 @@ class TrackingController:
 
     # ------------------------------------------------------------------ the tick
     def reset(self) -> None:
-        """Forget the last command and the warm start (keeps the counters)."""
+        """Forget the last command and the warm start (keeps the counters); an OSQP solver
+        that failed since its last set-up is set up again from scratch."""
         self._tau[:] = 0.0
         self._last[:] = [0.0] * self.n_act
         if self._osqp is not None:
-            self._x_ws[:] = 0.0
-            self._osqp.warm_start(x=self._x_ws)
+            if self._failed_since_setup:
+                self.rebuild_solver()
+            else:
+                self._x_ws[:] = 0.0
+                self._osqp.warm_start(x=self._x_ws, y=np.zeros(3 * self.n_act))
+
+    def rebuild_solver(self) -> None:
+        """Set OSQP up again from scratch (the same problem structure and settings): no
+        iterate, multiplier, rho or factorisation of earlier ticks survives. Done by
+        :meth:`reset` after any failure, not inside a tick (a set-up takes ~0.65 ms here,
+        more than a tick; a failed tick restarts the warm start instead). A no-op for the
+        closed form."""
+        if self.solver != "osqp":
+            return
+        self._setup_osqp()
+        self.solver_rebuilds += 1
 
     def step(self, q: np.ndarray, qd: np.ndarray, qdd_measured: np.ndarray | None,
              q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,
@@ -545,6 +575,8 @@ class TrackingController:
 
     @staticmethod
     def _status_name(status: int) -> str:
+        if status == _DATA_OUT_OF_RANGE:
+            return "qp_data_out_of_range"
         try:
             return str(osqp.SolverStatus(status).name).lower().replace("osqp_", "")
         except ValueError:
@@ -606,11 +638,15 @@ class TrackingController:
         e, d, ab = self._e_l, self._d_l, self._ab_l
         lo, hi = self._lo_l, self._hi_l
         lv, uv, qv = self._lv, self._uv, self._qv
+        big = self.QP_DATA_MAX
         for i in range(n):
             a = sa[i]
             t = st[i]
             qv[i] = -wk * a * d[i]
-            lv[i] = uv[i] = -e[i] / t
+            r = -e[i] / t
+            if not -big <= r <= big:
+                return _DATA_OUT_OF_RANGE  # not sent: OSQP keeps its state
+            lv[i] = uv[i] = r
             lv[n + i] = lo[i] / t
             uv[n + i] = hi[i] / t
             lv[2 * n + i] = ab[2 * i] / a
@@ -660,12 +696,31 @@ class TrackingController:
             for r in range(n):
                 v = self._e_l[r] + sum(maa[r * n + c] * dd[c] for c in range(n))
                 self._out[r] = min(max(v, self._lo_l[r]), self._hi_l[r])
-        if self._osqp is not None:  # restart the next solve from the fallback solution
-            x = self._x_ws
-            tau = np.array(self._out)
+        if self._osqp is not None:
+            self._restart_after_failure()
+
+    def _restart_after_failure(self) -> None:
+        """After a failed tick, the next solve starts afresh: primal iterate from the
+        fallback's solution (0 if that is not finite or out of range), multipliers at 0,
+        rho back at its configured value (a failed solve can leave the multipliers and rho
+        at values OSQP never recovers from: max_iter on every later tick). Costs a few µs;
+        the full set-up is :meth:`rebuild_solver`. A tick whose data were out of range was
+        not sent: nothing to restart."""
+        n = self.n_act
+        if self.last_status == "qp_data_out_of_range":
+            return
+        self._failed_since_setup = True
+        x = self._x_ws
+        tau = np.array(self._out)
+        x[n:2 * n] = tau / np.array(self._st_l)
+        with np.errstate(all="ignore"):
             m_aa = np.array(self._maa_l).reshape(n, n)
-            x[n:2 * n] = tau / np.array(self._st_l)
-            x[:n] = np.linalg.solve(m_aa, tau - np.array(self._e_l)) / np.array(self._sa_l)
-            x[2 * n:] = 0.0
-            if np.isfinite(x).all():
-                self._osqp.warm_start(x=x)
+            try:
+                x[:n] = np.linalg.solve(m_aa, tau - np.array(self._e_l)) / np.array(self._sa_l)
+            except np.linalg.LinAlgError:
+                x[:n] = 0.0
+        x[2 * n:] = 0.0
+        if not np.isfinite(x).all() or np.abs(x).max() > self.QP_DATA_MAX:
+            x[:] = 0.0
+        self._osqp.warm_start(x=x, y=np.zeros(3 * n))
+        self._osqp.update_settings(rho=self.config.osqp.rho)

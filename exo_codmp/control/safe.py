@@ -146,8 +146,16 @@ class SafeController:
         self.monitor.stop(now_s)
 
     def reset(self, now_s: float) -> bool:
-        """Clear a latched fault (refused while its cause persists)."""
-        return self.monitor.reset(now_s)
+        """Clear a latched fault (refused while its cause persists): the documented reset.
+
+        The QP solver is restarted first (:meth:`TrackingController.reset`: set up again
+        from scratch if it failed since its last set-up), so a SOLVER_FAILURE_STREAK is
+        cleared with it (``SafetyMonitor.reset(solver_restarted=True)``); a solver that
+        still fails latches it again after ``max_solver_failures`` ticks."""
+        if self.monitor.state is not SafetyState.FAULT:
+            return self.monitor.reset(now_s)  # nothing latched: refused, solver untouched
+        self.controller.reset()
+        return self.monitor.reset(now_s, solver_restarted=True)
 
     def step(self, now_s: float, inp: ControlInputs) -> tuple[float, ...]:
         """One tick. Returns the final torque command (n_act,) in N·m.

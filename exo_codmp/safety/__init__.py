@@ -26,7 +26,9 @@ that must be finite: references, the measured hip state), ``solver_ok``, ``bus_e
     return the final torque command (within torque AND rate limits, always finite);
     ``enable(now_s) -> bool`` (DISABLED -> ENABLING, refused while any condition is active;
     ``refused_reasons`` says why); ``stop(now_s)`` (ENABLING/ACTIVE -> SAFE_STOP, fade-out to
-    DISABLED); ``reset(now_s) -> bool`` (FAULT -> DISABLED, refused while a cause persists);
+    DISABLED); ``reset(now_s, *, solver_restarted=False) -> bool`` (FAULT -> DISABLED,
+    refused while a cause persists; ``solver_restarted``: the caller set its QP solver up
+    again, which clears the solver-failure streak);
     ``limits_nm(now_s) -> tuple[float, ...]`` (the torque limit the controller may use this
     tick: ``tau_max`` in ACTIVE, ramped in ENABLING, fading in SAFE_STOP, ``damping_tau_max``
     in a DAMPING fault, 0 otherwise);

@@ -252,9 +252,19 @@ class SafetyMonitor:
             self._state = SafetyState.SAFE_STOP
             self._t_enter = float(now_s) if math.isfinite(now_s) else self._last_now
 
-    def reset(self, now_s: float) -> bool:
+    def reset(self, now_s: float, *, solver_restarted: bool = False) -> bool:
         """FAULT -> DISABLED, refused (False) while any condition seen in the last step
-        persists (``refused_reasons`` names them); the latched faults are cleared."""
+        persists (``refused_reasons`` names them); the latched faults are cleared.
+
+        ``solver_restarted``: the caller has set its QP solver up again from scratch
+        (:meth:`exo_codmp.control.SafeController.reset` does): the failure streak counts a
+        solver that no longer exists, so it is cleared and SOLVER_FAILURE_STREAK does not
+        refuse the reset (a solver that still fails latches it again after
+        ``max_solver_failures`` ticks, and ``enable`` is refused meanwhile)."""
+        if solver_restarted:
+            self._solver_streak = 0
+            if FaultReason.SOLVER_FAILURE_STREAK in self._active:
+                self._active = frozenset(self._active) - {FaultReason.SOLVER_FAILURE_STREAK}
         self.refused_reasons = frozenset(self._active)
         if self._state is not SafetyState.FAULT or self._active:
             return False

@@ -127,7 +127,65 @@ def test_solver_failure_streak_faults() -> None:
         ctrl.step(t, inp)
     assert ctrl.monitor.fault is FaultReason.SOLVER_FAILURE_STREAK
     assert ctrl.controller.stats.fallbacks == 6
-    assert not ctrl.reset(t)  # the solver still fails
+    # the documented reset sets the solver up again and clears the streak ...
+    rebuilds = ctrl.controller.solver_rebuilds
+    assert ctrl.reset(t) and ctrl.monitor.state is SafetyState.DISABLED
+    assert ctrl.controller.solver_rebuilds == rebuilds + 1
+    # ... but a solver that still fails (max_iter = 1) latches it again: enable refused
+    for k in range(6, 11):
+        t = fill(inp, k, q, qd)
+        assert ctrl.step(t, inp) == (0.0,)
+    assert not ctrl.enable(t)
+    assert ctrl.monitor.refused_reasons == {FaultReason.SOLVER_FAILURE_STREAK}
+
+
+def _walk(ctrl: SafeController, inp: ControlInputs, k: int, absurd: dict[int, float]) -> float:
+    """One tick of a kinematic walk (the knee on its reference, no plant: no limit is
+    reached), with the interaction torque replaced at the ticks in ``absurd``."""
+    hip, hipd, hipdd, kr, kdr, kddr = gait(k * DT)
+    t = k * DT
+    inp.q[:] = (hip, kr)
+    inp.qd[:] = (hipd, kdr)
+    inp.qdd_measured[:] = (hipdd, 0.0)
+    inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0] = kr, kdr, kddr
+    inp.interaction_nm[0] = absurd.get(k, 2.0 * math.sin(3 * t))
+    inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
+    cmd = ctrl.step(t, inp)[0]
+    assert abs(cmd) <= 18.0
+    return t
+
+
+@pytest.mark.parametrize("gate", [True, False])
+@pytest.mark.parametrize("value", [1.7e308, -1.7e308, 1e30, 1e12])
+def test_solver_recovers_after_one_absurd_tick_and_reset_clears_it(gate: bool,
+                                                                     value: float) -> None:
+    """Issue 13: one tick with a finite but absurd interaction torque used to leave OSQP at
+    max_iter for every later tick (SOLVER_FAILURE_STREAK latched, no reset could clear it).
+    Now the QP data are range-checked before OSQP (``gate``) and a failed solve restarts the
+    warm start; with the gate off (``QP_DATA_MAX = inf``) the restart alone recovers."""
+    ctrl = SafeController(MODEL, ControllerConfig(osqp=dataclasses.replace(
+        OsqpConfig(), time_limit_s=1.0)), SafetyConfig(enable_ramp_s=0.05))
+    assert ctrl.controller.solver == "osqp"
+    if not gate:
+        ctrl.controller.QP_DATA_MAX = math.inf
+    inp = ctrl.inputs()
+    t = _walk(ctrl, inp, 0, {})
+    assert ctrl.enable(t)
+    statuses = []
+    for k in range(1, 400):
+        t = _walk(ctrl, inp, k, {200: value})
+        statuses.append(ctrl.controller.last_status)
+    assert ctrl.monitor.faults == {FaultReason.INTERACTION_TORQUE_LIMIT}  # the safe reaction
+    # the solver is back within 3 ticks of the absurd one and stays solved
+    assert statuses[202:] == ["solved"] * len(statuses[202:]), statuses[198:210]
+    assert FaultReason.SOLVER_FAILURE_STREAK not in ctrl.monitor.active_conditions
+    assert ctrl.reset(t) and ctrl.monitor.state is SafetyState.DISABLED
+    for k in range(400, 403):
+        t = _walk(ctrl, inp, k, {})
+    assert ctrl.enable(t)
+    for k in range(403, 600):
+        t = _walk(ctrl, inp, k, {})
+    assert ctrl.monitor.state is SafetyState.ACTIVE and ctrl.controller.last_status == "solved"
 
 
 def test_stale_imu_and_operator_stop_through_the_full_step() -> None:
