@@ -41,3 +41,14 @@ def moore2015_dir() -> Path:
     if not (MOORE2015 / "UnpertPre_data.csv").exists():
         pytest.fail(f"real data missing: {MOORE2015} (shared/ must sit beside the checkout)")
     return MOORE2015
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):  # type: ignore[no-untyped-def]
+    """The fuzz targets' input counts (``tests/fuzz_counts.py``), when any ran."""
+    from fuzz_counts import FUZZ
+
+    if not FUZZ:
+        return
+    terminalreporter.section("fuzz counts (inputs tried)")
+    for name in sorted(FUZZ):
+        terminalreporter.write_line(f"{name}: {FUZZ[name]:,}")

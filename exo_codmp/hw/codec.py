@@ -204,6 +204,31 @@ def reply_id(profile: ActuatorProfile, motor_id: int | None = None) -> int:
     return profile.reply_id_base + mid
 
 
+def _finite_float(x: object, key: str) -> float:
+    """``x`` as a finite float, or :class:`CommandRangeError` naming ``key``: the one rule of
+    every encoder's numeric inputs. A float or int is accepted (an int too large for a float
+    is refused, not an OverflowError); ``bool``, ``None``, strings, complex and anything
+    else are refused (``True`` is not a setpoint)."""
+    if type(x) is float:
+        v = x
+    elif isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise CommandRangeError(f"must be a finite number, got {_short_repr(x)}", key=key)
+    else:
+        try:
+            v = float(x)
+        except OverflowError:
+            raise CommandRangeError(f"must be a finite number, got an integer of "
+                                    f"{int(x).bit_length()} bits", key=key) from None
+    if not math.isfinite(v):
+        raise CommandRangeError(f"must be a finite number, got {v!r}", key=key)
+    return v
+
+
+def _short_repr(x: object) -> str:
+    r = repr(x)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
 def _check_motor_id(profile: ActuatorProfile, motor_id: int | None) -> int:
     mid = profile.default_motor_id if motor_id is None else motor_id
     if isinstance(mid, bool) or not isinstance(mid, int) or not 0 <= mid <= 0xFF:
@@ -306,6 +331,10 @@ class _CommandPlan:
         widths = _WIDTHS[profile.command_layout]
         conv = profile.float_convention
         self.direction = profile.axis_direction
+        #: the factor from the value given to the wire value, per field in the wire order
+        #: (the axis direction for p, v and t; gains are unsigned)
+        d = float(profile.axis_direction)
+        self.signs = (d, d, 1.0, 1.0, d)
         self.refuse = profile.out_of_range == "refuse"
         self.name = profile.name
         self.extended = profile.command_extended
@@ -402,15 +431,16 @@ def make_command(
     """
     plan = _plan(profile, _CommandPlan)
     mid = _check_motor_id(profile, motor_id)
-    d = plan.direction
-    wire = (d * p_rad, d * v_rad_s, kp, kd, d * tau_ff_nm)
     clamped: list[str] | None = None
     acc = 0
     isf = math.isfinite
-    for (_name, key, lo, hi, enc), x, shift in zip(plan.fields, wire, plan.shifts,
-                                                  strict=True):
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not isf(x):
-            raise CommandRangeError(f"must be a finite number, got {x!r}", key=key)
+    # each value checked as given (before the axis direction is applied), in the wire order
+    for (_name, key, lo, hi, enc), x, sign, shift in zip(
+            plan.fields, (p_rad, v_rad_s, kp, kd, tau_ff_nm), plan.signs, plan.shifts,
+            strict=True):
+        if type(x) is not float or not isf(x):
+            x = _finite_float(x, key)
+        x = sign * x
         if not lo <= x <= hi:
             if plan.refuse:
                 raise CommandRangeError(
@@ -602,10 +632,9 @@ def make_reply(
     mid = _check_motor_id(profile, motor_id)
     d = profile.axis_direction
     conv = profile.float_convention
-    vals = {"p_rad": p_rad, "v_rad_s": v_rad_s, "tau_nm": tau_nm}
-    for key, x in vals.items():
-        if not math.isfinite(x):
-            raise CommandRangeError(f"must be finite, got {x!r}", key=key)
+    p_rad = _finite_float(p_rad, "p_rad")
+    v_rad_s = _finite_float(v_rad_s, "v_rad_s")
+    tau_nm = _finite_float(tau_nm, "tau_nm")
     pu = float_to_uint(d * p_rad, *profile.p_range_rad, 16, conv)
     vu = float_to_uint(d * v_rad_s, *profile.v_range_rad_s, 12, conv)
     if profile.current_range_a is not None:
@@ -617,16 +646,18 @@ def make_reply(
     if profile.reply_dlc >= 7:
         b6 = 0
         if profile.byte6 == "temperature":
-            if temperature_c is None or not math.isfinite(temperature_c):
+            if temperature_c is None:
                 raise CommandRangeError("a finite temperature is needed for byte 6",
                                         key="temperature_c")
-            t = temperature_c + (40.0 if profile.temperature == "offset40" else 0.0)
+            t = _finite_float(temperature_c, "temperature_c") + (
+                40.0 if profile.temperature == "offset40" else 0.0)
             b6 = min(max(round(t), 0), 255)
         elif profile.byte6 == "bus_voltage" and profile.bus_voltage_range_v is not None:
-            if bus_voltage_v is None or not math.isfinite(bus_voltage_v):
+            if bus_voltage_v is None:
                 raise CommandRangeError("a finite bus voltage is needed for byte 6",
                                         key="bus_voltage_v")
-            b6 = float_to_uint(bus_voltage_v, *profile.bus_voltage_range_v, 8, conv)
+            b6 = float_to_uint(_finite_float(bus_voltage_v, "bus_voltage_v"),
+                               *profile.bus_voltage_range_v, 8, conv)
         out.append(b6)
     if profile.reply_dlc == 8:
         if isinstance(error_code, bool) or not isinstance(error_code, int) \
@@ -658,11 +689,10 @@ def make_sensor_frame(profile: SensorProfile, **values: float) -> Frame:
     for s in profile.signals:
         if s.name not in values:
             raise CommandRangeError(f"missing value for {profile.name!r}", key=s.name)
-        x = values[s.name]
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise CommandRangeError(f"must be a finite number, got {x!r}", key=s.name)
-        if s.name == profile.counter_signal:
-            x = float(int(x) % (1 << s.bits))  # kept a float: exact, bits <= 32
+        given = values[s.name]
+        x = _finite_float(given, s.name)
+        if s.name == profile.counter_signal:  # an int counter wraps exactly
+            x = float((given if isinstance(given, int) else int(x)) % (1 << s.bits))
         elif not s.min <= x <= s.max:
             raise CommandRangeError(f"{x:g} outside [{s.min:g}, {s.max:g}] {s.unit}",
                                     key=s.name)

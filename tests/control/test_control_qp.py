@@ -146,9 +146,9 @@ def test_two_actuated_joints_agree_with_an_independent_solver(hip_knee_model: Le
     """OSQP's 2-DoF solution against the exact optimum (:func:`_exact_2dof`): inside the
     torque and rate box exactly (the controller clips), within 5e-3 N·m of the optimum's
     torque and within 1e-5 (relative) of its cost. Independent of any solver's version and
-    tolerance: the oracle is a finite enumeration of linear systems. 5e-3 N·m is OSQP's
-    accuracy here (eps_abs = eps_rel = 1e-6 on the normalised problem); measured with OSQP 1.1.3: max
-    2.1e-5 N·m and a cost gap of at most 5.4e-7 (relative) over the 60 ticks."""
+    tolerance: the oracle is a finite enumeration of linear systems. 5e-3 N·m bounds OSQP's
+    error here (eps_abs = eps_rel = 1e-6 on the normalised problem); measured with OSQP
+    1.1.3: max 2.1e-5 N·m and a cost gap of at most 5.4e-7 (relative) over the 60 ticks."""
     cfg = ControllerConfig(osqp=dataclasses.replace(OsqpConfig(), max_iter=4000,
                                                      time_limit_s=1.0))
     ctrl = TrackingController(hip_knee_model, cfg)
