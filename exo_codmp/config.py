@@ -36,7 +36,8 @@ q_max_rad, qd_max_rad_s, limit_horizon_s, w_tracking, w_torque, w_slack, solver,
 ``SafetyConfig(dt_s, tau_max_nm, tau_rate_max_nm_s, q_min_rad, q_max_rad, qd_max_rad_s,
 interaction_max_nm, temperature_max_c, enable_ramp_s, fade_out_s, damping_nm_s_per_rad,
 damping_tau_max_nm, actuator_timeout_s, interaction_timeout_s, imu_timeout_s,
-foot_timeout_s, max_deadline_misses, max_solver_failures)``
+foot_timeout_s, max_deadline_misses, max_solver_failures, interaction_stuck_s,
+stuck_joint_speed_rad_s)``
     The safety monitor's limits and timeouts (``None`` timeout for the interaction sensor,
     IMU or foot sensor: that input is not fitted and not checked).
 ``check_controller_within_safety(controller, safety, n_joints)``
@@ -372,6 +373,13 @@ class SafetyConfig:
         must then be reported as 0 N·m).
     max_deadline_misses, max_solver_failures:
         Consecutive deadline misses / solver failures that latch a fault.
+    interaction_stuck_s, stuck_joint_speed_rad_s:
+        SENSOR_STUCK: the interaction torque reading of a joint stayed bit-identical while
+        that joint moved faster than ``stuck_joint_speed_rad_s`` (rad/s) for a total of
+        ``interaction_stuck_s`` (s; the moving time adds up over the freeze, so the brief
+        slow phases of gait around a reversal do not restart it). A constant reading at rest
+        or while the joint creeps never latches. ``None``: not checked (also when no
+        interaction sensor is fitted, ``interaction_timeout_s = None``).
     """
 
     dt_s: float = 0.001
@@ -392,9 +400,16 @@ class SafetyConfig:
     foot_timeout_s: float | None = None
     max_deadline_misses: int = 3
     max_solver_failures: int = 10
+    interaction_stuck_s: float | None = 0.2
+    stuck_joint_speed_rad_s: float = 0.5
 
     def __post_init__(self) -> None:
         _finite("dt_s", self.dt_s, lo=1e-5, hi=0.1)
+        if self.interaction_stuck_s is not None:
+            _finite("interaction_stuck_s", self.interaction_stuck_s, lo=0.0, lo_open=True,
+                    hi=60.0)
+        _finite("stuck_joint_speed_rad_s", self.stuck_joint_speed_rad_s, lo=0.0, lo_open=True,
+                hi=100.0)
         for name in ("tau_max_nm", "tau_rate_max_nm_s", "q_min_rad", "q_max_rad",
                      "qd_max_rad_s", "interaction_max_nm", "damping_nm_s_per_rad",
                      "damping_tau_max_nm"):

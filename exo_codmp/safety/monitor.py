@@ -70,6 +70,7 @@ class FaultReason(enum.Enum):
     SOLVER_FAILURE_STREAK = "solver_failure_streak"
     OPERATOR_STOP = "operator_stop"
     CLOCK_ERROR = "clock_error"
+    SENSOR_STUCK = "sensor_stuck"
 
 
 class Reaction(enum.Enum):
@@ -97,6 +98,7 @@ FAULT_REACTIONS: dict[FaultReason, Reaction] = {
     FaultReason.SOLVER_FAILURE_STREAK: R.DAMPING,
     FaultReason.OPERATOR_STOP: R.ZERO_TORQUE,
     FaultReason.CLOCK_ERROR: R.ZERO_TORQUE,
+    FaultReason.SENSOR_STUCK: R.DAMPING,
 }
 
 
@@ -189,6 +191,14 @@ class SafetyMonitor:
         self._temp_max = config.temperature_max_c
         self._ramp_s = config.enable_ramp_s
         self._fade_s = config.fade_out_s
+        # the stuck-sensor check (interaction_stuck): per joint, the last reading and the
+        # moving time it has been frozen for
+        self._stuck_s = (config.interaction_stuck_s
+                         if config.interaction_timeout_s is not None else None)
+        self._stuck_speed = config.stuck_joint_speed_rad_s
+        self._stuck_value = [math.nan] * n
+        self._stuck_moving_s = [0.0] * n
+        self._stuck_t = -math.inf
 
     # ------------------------------------------------------------------ properties
     @property
@@ -362,8 +372,55 @@ class SafetyMonitor:
             # what the full check does with deadline_missed False and solver_ok True
             self._deadline_streak = 0
             self._solver_streak = 0
+            if self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s):
+                return {FaultReason.SENSOR_STUCK}
             return _NONE
-        return self._all_conditions(now_s, inp)
+        found = self._all_conditions(now_s, inp)
+        try:
+            stuck = self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s)
+        except (TypeError, ValueError, IndexError, ArithmeticError):
+            stuck = False  # unreadable inputs: NON_FINITE_INPUT names them
+        if stuck:
+            found.add(FaultReason.SENSOR_STUCK)
+        return found
+
+    # ------------------------------------------------------------------ stuck sensor
+    def interaction_stuck(self, now_s: float, interaction_nm: Sequence[float],
+                          qd_rad_s: Sequence[float]) -> bool:
+        """Advance the stuck-sensor check to ``now_s``; True if SENSOR_STUCK holds.
+
+        Per actuated joint: while the interaction reading stays bit-identical, the time
+        during which ``|qd| > stuck_joint_speed_rad_s`` adds up (each step counts the time
+        since the previous call); the condition holds once it reaches
+        ``interaction_stuck_s``. A reading that changes (or is NaN) restarts it; a joint at
+        rest adds nothing, so a constant reading at rest never latches. Calling it twice for
+        the same ``now_s`` adds nothing the second time (the controller's fast path and the
+        full step may both call it in one tick). Inputs are assumed finite here (the other
+        checks judge them); a clock going back adds nothing. Always False when the check is
+        off (``interaction_stuck_s = None`` or no interaction sensor).
+        """
+        limit = self._stuck_s
+        if limit is None:
+            return False
+        dt = now_s - self._stuck_t
+        if not dt >= 0.0:  # first call, NaN or a clock going back
+            dt = 0.0
+        if dt == math.inf:
+            dt = 0.0
+        self._stuck_t = now_s if now_s - now_s == 0.0 else self._stuck_t
+        last, moving = self._stuck_value, self._stuck_moving_s
+        speed = self._stuck_speed
+        stuck = False
+        for i in range(self.n):
+            v = interaction_nm[i]
+            if v != last[i]:  # changed, or NaN
+                last[i] = v
+                moving[i] = 0.0
+            elif abs(qd_rad_s[i]) > speed:
+                m = moving[i] = moving[i] + dt
+                if m >= limit:
+                    stuck = True
+        return stuck
 
     def _all_conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
         """Every fault condition that holds, by name (the full check)."""

@@ -230,7 +230,10 @@ def test_fast_path_equals_the_general_path_at_the_limits(exo_model: LegModel) ->
                     t = k * DT
                     for inp in (inp_f, inp_s):
                         inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = inp.foot_t_s = t
-                    args = ([0.2, qk], [0.1, qdk], [0.0, 0.0], [qr, qdr, 0.0], [1.5])
+                    # the interaction reading alternates by 1e-4 N·m: a reading frozen
+                    # while the knee moves would (rightly) latch SENSOR_STUCK
+                    args = ([0.2, qk], [0.1, qdk], [0.0, 0.0], [qr, qdr, 0.0],
+                            [1.5 + 1e-4 * (k % 2)])
                     served += fast.monitor.state is SafetyState.ACTIVE
                     a = fast.step_values(t, inp_f, *(list(x) for x in args))
                     b = slow.step_values(t, inp_s, *(list(x) for x in args))

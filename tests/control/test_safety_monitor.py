@@ -135,6 +135,14 @@ def _age(attr: str) -> Perturb:
     return f
 
 
+def _stuck(inp: SafetyInputs, now: float) -> float:
+    """A reading (1.25 N·m, fresh frames) that stops changing while the knee moves at
+    2 rad/s; the fresh inputs' 1.0 N·m is a change, so it clears."""
+    inp.interaction_nm[0] = 1.25
+    inp.joint_qd_rad_s[0] = 2.0
+    return now
+
+
 def _clock_back(inp: SafetyInputs, now: float) -> float:
     for a in ("actuator_t_s", "interaction_t_s", "imu_t_s", "foot_t_s"):
         setattr(inp, a, now - 0.5)
@@ -157,6 +165,7 @@ PERTURB: dict[FaultReason, Perturb] = {
     FaultReason.SOLVER_FAILURE_STREAK: _set("solver_ok", False),
     FaultReason.OPERATOR_STOP: _set("operator_stop", True),
     FaultReason.CLOCK_ERROR: _clock_back,
+    FaultReason.SENSOR_STUCK: _stuck,
 }
 
 
@@ -167,13 +176,18 @@ def test_every_reason_has_a_perturbation_and_a_reaction() -> None:
 @pytest.mark.parametrize("reason", list(FaultReason), ids=lambda r: r.name)
 def test_every_fault_latches_reacts_and_needs_a_reset(reason: FaultReason) -> None:
     mon, clk = active_monitor(request=4.0)
+    # SENSOR_STUCK: the first frozen tick plus interaction_stuck_s of moving ticks (the
+    # moving time is a sum of tick intervals: one tick of rounding either way)
+    stuck_ticks = round(CFG.interaction_stuck_s / DT) + 1  # type: ignore[operator]
     needed = {FaultReason.DEADLINE_MISS: CFG.max_deadline_misses,
-              FaultReason.SOLVER_FAILURE_STREAK: CFG.max_solver_failures}.get(reason, 1)
+              FaultReason.SOLVER_FAILURE_STREAK: CFG.max_solver_failures,
+              FaultReason.SENSOR_STUCK: stuck_ticks + 1}.get(reason, 1)
+    tolerated = needed - (3 if reason is FaultReason.SENSOR_STUCK else 1)
     for i in range(needed):
         t = clk.tick()
         inp = fresh(t, 4.0)
         cmd = mon.step(PERTURB[reason](inp, t), inp)
-        if i < needed - 1:
+        if i < tolerated:
             assert mon.state is SafetyState.ACTIVE  # a streak below its threshold is tolerated
     assert mon.state is SafetyState.FAULT
     assert mon.fault is reason and mon.faults == {reason}
@@ -329,3 +343,82 @@ def test_command_always_within_torque_and_rate_limits(events) -> None:
         if mon.state is SafetyState.DISABLED:
             assert abs(cmd) <= abs(prev)
         prev = cmd
+
+
+# ------------------------------------------------------------------ stuck interaction sensor
+def _gait_qd(t: float) -> float:
+    """A walking knee's velocity (rad/s): 1.1 s stride, peaks ~4 rad/s, two reversals."""
+    w = 2.0 * math.pi / 1.1
+    return 0.5 * w * math.sin(w * t) + 0.3 * w * math.cos(2 * w * t)
+
+
+def _run_stuck(reading: Callable[[float], float], qd: Callable[[float], float],
+               seconds: float, cfg: SafetyConfig = CFG) -> tuple[SafetyMonitor, float | None]:
+    """ACTIVE monitor fed ``reading(t)`` and ``qd(t)``; the time SENSOR_STUCK latched."""
+    mon, clk = active_monitor(cfg=cfg)
+    t0 = clk.now
+    latched = None
+    while clk.now - t0 < seconds:
+        t = clk.tick()
+        inp = fresh(t)
+        inp.interaction_nm[0] = reading(t - t0)
+        inp.joint_qd_rad_s[0] = qd(t - t0)
+        mon.step(t, inp)
+        if latched is None and FaultReason.SENSOR_STUCK in mon.faults:
+            latched = t - t0
+    return mon, latched
+
+
+def test_a_reading_frozen_while_the_knee_walks_latches_sensor_stuck() -> None:
+    """Frozen at 2.0 s (frames still arriving: fresh times) while the knee walks: latched
+    once the knee has moved faster than 0.5 rad/s for 0.2 s in total, i.e. within 0.2-0.3 s
+    of the freeze (the slow phases around a reversal add no moving time)."""
+    def reading(t: float) -> float:
+        return 3.0 * math.sin(7.0 * min(t, 2.0)) + 0.01
+
+    mon, latched = _run_stuck(reading, _gait_qd, 4.0)
+    assert latched is not None and 2.2 - 1e-9 <= latched <= 2.3, latched
+    assert mon.reaction is Reaction.DAMPING
+    assert mon.verdict().limits_nm == CFG.damping_tau_max_nm
+    # the cause persists while the reading stays frozen: reset refused ...
+    assert not mon.reset(4.0) and FaultReason.SENSOR_STUCK in mon.refused_reasons
+    # ... and clears once the reading changes again
+    t = 10.0
+    inp = fresh(t)
+    inp.interaction_nm[0] = 0.5
+    inp.joint_qd_rad_s[0] = 3.0
+    mon.step(t, inp)
+    assert mon.reset(t) and mon.state is SafetyState.DISABLED
+
+
+def test_a_constant_reading_at_rest_or_creeping_never_latches() -> None:
+    """A genuinely constant reading (a wearer standing still; a knee creeping at 0.3 rad/s,
+    below the 0.5 rad/s threshold) for 10 s: no SENSOR_STUCK."""
+    for qd in (lambda t: 0.0, lambda t: 0.3 * math.sin(t), lambda t: 0.49):
+        mon, latched = _run_stuck(lambda t: 1.0, qd, 10.0)
+        assert latched is None and mon.state is SafetyState.ACTIVE
+
+
+def test_a_live_reading_during_gait_never_latches() -> None:
+    """A reading that changes (quantised to the profile's 0.01 N·m, so it repeats for a few
+    ticks at a time) while the knee walks for 10 s: no SENSOR_STUCK."""
+    mon, latched = _run_stuck(lambda t: round(3.0 * math.sin(7.0 * t), 2), _gait_qd, 10.0)
+    assert latched is None and mon.state is SafetyState.ACTIVE
+
+
+def test_the_stuck_check_can_be_turned_off() -> None:
+    off = SafetyConfig(foot_timeout_s=0.05, interaction_stuck_s=None)
+    mon, latched = _run_stuck(lambda t: 1.0, _gait_qd, 2.0, off)
+    assert latched is None and mon.state is SafetyState.ACTIVE
+    no_sensor = SafetyConfig(interaction_timeout_s=None)
+    assert not SafetyMonitor(no_sensor).interaction_stuck(1.0, [1.0], [5.0])
+
+
+@pytest.mark.parametrize("bad", [{"interaction_stuck_s": 0.0}, {"interaction_stuck_s": -1.0},
+                                 {"interaction_stuck_s": math.nan},
+                                 {"stuck_joint_speed_rad_s": 0.0},
+                                 {"stuck_joint_speed_rad_s": math.inf}])
+def test_stuck_settings_are_checked(bad: dict[str, float]) -> None:
+    with pytest.raises(InputError) as err:
+        SafetyConfig(**bad)  # type: ignore[arg-type]
+    assert err.value.key == next(iter(bad))
