@@ -34,13 +34,13 @@ from sim_bench import list_scenarios, load_scenario
 from sim_bench.cli_bench import _jsonable, run_bench
 
 ISSUE_ORDER = ("nominal", "frame-loss-10", "bus-silence", "actuator-reboot", "sensor-spike",
-               "sensor-nan", "cadence-change")
+               "sensor-nan", "cadence-change", "sensor-stuck")
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenarios", default=",".join(ISSUE_ORDER),
-                   help="comma-separated scenario names (default: those issue 7 names)")
+                   help="comma-separated scenario names (default: those issue 7 names and issue 13's sensor-stuck)")
     p.add_argument("--duration", type=float, default=None, help="override every duration")
     p.add_argument("--bus", default="virtual,lockstep",
                    help="comma-separated in-process transports (default: virtual,lockstep)")

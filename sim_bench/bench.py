@@ -436,7 +436,10 @@ class Bench:
                     flags.append("toe_contact")
             if self._has_sensor_faults:
                 link = self.link
-                stuck = any(f.params["sensor"] == role for f in link.active("sensor_stuck", t_s))
+                stuck_faults = [f for f in link.active("sensor_stuck", t_s)
+                                if f.params["sensor"] == role]
+                stuck = bool(stuck_faults)
+                counting = any(f.params["counter"] == "running" for f in stuck_faults)
                 nan: list[str] = []
                 for f in link.active("sensor_nan", t_s):
                     if f.params["sensor"] == role:
@@ -446,7 +449,7 @@ class Bench:
                           for f in link.active("sensor_spike", t_s)
                           if f.params["sensor"] == role}
                 msg = emu.frame(values, t_s, flags=flags, stuck=stuck, nan_signals=nan,
-                                spikes=spikes)
+                                spikes=spikes, stuck_counter_runs=counting)
             else:
                 msg = emu.frame(values, t_s, flags=flags)
             if direct:

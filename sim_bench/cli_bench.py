@@ -392,6 +392,7 @@ def _summarize(scenario: Any, ctl: Any, bench: Any, truth: _TruthLog, res: Any, 
             per_cycle[:5])))) if len(per_cycle) >= 10 else None)
     out.update(_safe_stop(cols, ctl, applied))
     out.update(_cadence_recovery(scenario, per_cycle, starts))
+    out.update(_fault_reaction(scenario, cols, s["faults_detected"]))
     nan_faults = [f for f in scenario.faults if f.kind == "sensor_nan"]
     if nan_faults:
         t = cols["time_s"]
@@ -400,6 +401,29 @@ def _summarize(scenario: Any, ctl: Any, bench: Any, truth: _TruthLog, res: Any, 
         faulted = np.nonzero((t >= f0) & (st_all == 4))[0]
         out["zero_torque_after_fault"] = bool(faulted.size) and bool(
             np.all(cmd[faulted[0]:][st_all[faulted[0]:] == 4] == 0.0))
+    return out
+
+
+def _fault_reaction(scenario: Any, cols: dict[str, np.ndarray],
+                    detected: list[dict[str, Any]]) -> dict[str, Any]:
+    """``detect_latency_ms``: from the first injected fault's start to the first fault
+    latched at or after it (None: none latched); ``reaction_within_limit``: on every FAULT
+    tick from then on, |commanded torque| <= the limit the monitor reported for that tick
+    (0 for ZERO_TORQUE, ``damping_tau_max_nm`` for DAMPING). Only for scenarios with faults."""
+    if not scenario.faults:
+        return {}
+    t0 = min(f.start_s for f in scenario.faults)
+    after = [d["t_s"] for d in detected if d["t_s"] >= t0 - 1e-9]
+    out: dict[str, Any] = {"detect_latency_ms": (min(after) - t0) * 1e3 if after else None}
+    st = cols["safety_state"]
+    faulted = (cols["time_s"] >= t0) & (st == 4)
+    if faulted.any():
+        cmd = np.abs(cols["tau_cmd_nm"][faulted])
+        lim = cols["tau_limit_nm"][faulted]
+        out["reaction_within_limit"] = bool(np.all(cmd <= lim + 1e-9))
+        out["reaction_max_abs_torque_nm"] = float(cmd.max())
+    else:
+        out["reaction_within_limit"] = None
     return out
 
 
@@ -529,6 +553,12 @@ def _checks(scenario: Any, s: dict[str, Any], *, as_fast_as_possible: bool = Tru
             check(key, v, v is not None and v <= limit, limit)
         elif key == "interaction_recovery_ratio_max":
             pass  # folded into interaction_recovery_cycles (cycle RMS <= ratio x pre-change)
+        elif key == "detect_latency_ms_max":
+            v = s.get("detect_latency_ms")
+            check(key, v, v is not None and v <= limit, limit)
+        elif key == "reaction_within_limit":
+            v = s.get("reaction_within_limit")
+            check(key, v, v is not None and bool(v) == bool(limit), limit)
         elif key == "frames_lost_min":
             check(key, s["frames_lost"], s["frames_lost"] >= limit, limit)
         elif key == "final_state":

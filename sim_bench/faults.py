@@ -18,7 +18,9 @@ BUS (to the controller and to any other bus opened on the same channel):
                     answers as freshly booted firmware (motor mode off, filters and setpoints zero)
 ``actuator_error``  the actuator reports error ``code`` (1 over-temperature, 2 over-current, ...)
                     in every reply and applies no torque during the window
-``sensor_stuck``    sensor ``sensor`` repeats the values it had at ``start_s``
+``sensor_stuck``    sensor ``sensor`` repeats the values it had at ``start_s``; ``counter``
+                    ``frozen`` (default: the whole frame repeated) or ``running`` (the
+                    frame counter still advances: a live firmware with a frozen ADC)
 ``sensor_nan``      sensor ``sensor`` reports NaN for ``signal`` (or every signal)
 ``sensor_spike``    sensor ``sensor`` adds ``magnitude`` (SI units of the signal) to ``signal``
 ``wrong_dlc``       frames of ``target`` (``actuator`` or a sensor name) are cut/padded to ``dlc``
@@ -72,7 +74,7 @@ FAULT_KINDS: dict[str, dict[str, tuple[type | tuple[type, ...], Any]]] = {
     "error_frames": {"rate_hz": ((int, float), 100.0)},
     "actuator_reboot": {},
     "actuator_error": {"code": (int, 1)},
-    "sensor_stuck": {"sensor": (str, _REQUIRED)},
+    "sensor_stuck": {"sensor": (str, _REQUIRED), "counter": (str, "frozen")},
     "sensor_nan": {"sensor": (str, _REQUIRED), "signal": (str, "")},
     "sensor_spike": {"sensor": (str, _REQUIRED), "signal": (str, _REQUIRED),
                      "magnitude": ((int, float), _REQUIRED)},
@@ -136,6 +138,8 @@ def _check_ranges(kind: str, p: dict[str, Any]) -> None:
     def bad(name: str, why: str) -> InputError:
         return InputError(why, key=f"params.{name}")
 
+    if kind == "sensor_stuck" and p["counter"] not in ("frozen", "running"):
+        raise bad("counter", "must be frozen or running")
     if "direction" in p and p["direction"] not in _DIRECTIONS:
         raise bad("direction", f"must be one of {', '.join(_DIRECTIONS)}")
     if kind == "frame_loss" and not 0.0 <= p["percent"] <= 100.0:

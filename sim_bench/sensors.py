@@ -7,7 +7,8 @@ named status flags set the status signal's bits. Values are saturated to the sig
 
 Faults applied at the value level (see ``sim_bench.faults``):
 
-- stuck: the values (and the counter) repeat the ones held at the start of the window;
+- stuck: the values (and the counter, unless the fault's counter runs) repeat the ones held
+  at the start of the window;
 - spike: ``magnitude`` added to one signal (then saturated);
 - NaN: the signal carries its "not available" raw code (the most negative code of a signed
   signal, all ones of an unsigned one; outside ``[min, max]`` in every bundled profile, so
@@ -203,8 +204,11 @@ class SensorEmulator:
         stuck: bool = False,
         nan_signals: Iterable[str] = (),
         spikes: Mapping[str, float] | None = None,
+        stuck_counter_runs: bool = False,
     ) -> can.Message:
-        """Encode one frame stamped ``t_s`` and schedule the next one."""
+        """Encode one frame stamped ``t_s`` and schedule the next one (``stuck``: the values
+        held at the start of the window; ``stuck_counter_runs``: the counter still
+        advances meanwhile)."""
         if not (stuck or spikes or nan_signals or self.use_codec):
             return self._plain_frame(values, t_s, flags)
         self.next_due_s += self.period_s
@@ -212,6 +216,8 @@ class SensorEmulator:
             self.next_due_s = t_s + self.period_s
         if stuck and self._stuck is not None:
             vals, flagset, counter = self._stuck
+            if stuck_counter_runs:
+                self.counter = counter = (self.counter + 1) & 0xFFFFFFFF
         else:
             vals = {}
             noise = self.noise_std

@@ -194,6 +194,21 @@ def test_sensor_stuck_repeats_the_same_frame(channel: str, host_bus: can.BusABC,
     assert len({bytes(m.data) for m in live}) > 50
 
 
+def test_sensor_stuck_with_a_running_counter(channel: str, host_bus: can.BusABC,
+                                             monitor: can.BusABC) -> None:
+    """``counter = "running"``: the value is frozen, the frame counter still advances (a
+    live firmware with a frozen ADC), so the frames differ only in their counter byte."""
+    f = FaultSpec("sensor_stuck", 0.2, 0.3, {"sensor": "interaction", "counter": "running"})
+    run = _run(channel, host_bus, monitor, [f])
+    stuck = _in(run.sensor(INTERACTION.arbitration_id), 0.2, 0.3)
+    assert len(stuck) == 100 and len(set(_torques(stuck))) == 1
+    counters = [codec.parse_sensor_frame(INTERACTION, m.arbitration_id, bytes(m.data)).counter
+                for m in stuck]
+    assert all((b - a) % 256 == 1 for a, b in zip(counters, counters[1:], strict=False))
+    with pytest.raises(InputError):
+        FaultSpec("sensor_stuck", 0.2, 0.3, {"sensor": "interaction", "counter": "slow"})
+
+
 def test_sensor_nan_sends_the_not_available_code(channel: str, host_bus: can.BusABC,
                                                  monitor: can.BusABC) -> None:
     f = FaultSpec("sensor_nan", 0.2, 0.3, {"sensor": "interaction", "signal": "torque_nm"})

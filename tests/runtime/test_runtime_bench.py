@@ -120,6 +120,31 @@ def test_sensor_nan_faults_with_zero_torque() -> None:
     assert s["zero_torque_after_fault"] is True and s["final_state"] == "fault"
 
 
+@pytest.mark.parametrize("counter", ["running", "frozen"])
+def test_a_stuck_interaction_sensor_latches_sensor_stuck_with_damping(counter: str) -> None:
+    """Issue 13: frames keep arriving, the value is frozen for 1 s while the wearer walks:
+    SENSOR_STUCK within 0.4 s, the DAMPING reaction inside its limit, no violation."""
+    sc = _nominal(4.5, faults=(FaultSpec("sensor_stuck", 3.0, 4.0,
+                                         {"sensor": "interaction", "counter": counter}),))
+    s = run_bench(sc).summary
+    assert [f["reason"] for f in s["faults_detected"]] == ["sensor_stuck"]
+    assert s["detect_latency_ms"] is not None and 200.0 <= s["detect_latency_ms"] <= 400.0
+    assert s["reaction_within_limit"] is True and s["reaction_max_abs_torque_nm"] <= 5.0
+    assert s["torque_limit_violations"] == 0 and s["final_state"] == "fault"
+
+
+def test_a_stuck_sensor_while_standing_still_is_not_a_fault() -> None:
+    """The control case: the same fault while the wearer stands still (the standing
+    scenario, walking then standing from 10 s): a constant reading at rest is what a healthy
+    sensor shows too, so nothing latches, and the rest of the run is unchanged."""
+    base = load_scenario("standing").with_changes(duration_s=14.0)
+    sc = base.with_changes(faults=(*base.faults, FaultSpec(
+        "sensor_stuck", 12.0, 13.5, {"sensor": "interaction", "counter": "running"})))
+    s = run_bench(sc).summary
+    assert "sensor_stuck" not in {f["reason"] for f in s["faults_detected"]}
+    assert s["final_state"] == "active" and s["torque_limit_violations"] == 0
+
+
 def test_frame_loss_keeps_running_and_counts() -> None:
     sc = _nominal(3.0, faults=(FaultSpec("frame_loss", 1.5, 3.0,
                                          {"percent": 10.0, "direction": "both"}),))
