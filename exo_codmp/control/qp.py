@@ -265,6 +265,8 @@ class TrackingController:
         self._sa_l, self._st_l = self._variable_scales()
         self._kappa = config.w_tracking * max(self._sa_l) ** 2
         self._osqp: Any = None
+        #: the QP data gate in use (``QP_DATA_MAX``; ``inf`` turns it off, for tests)
+        self.qp_data_max = self.QP_DATA_MAX
         #: whether OSQP failed since its last set-up (:meth:`reset` then sets it up again)
         self._failed_since_setup = False
         #: times OSQP was set up again after failures (:meth:`rebuild_solver`)
@@ -638,7 +640,7 @@ class TrackingController:
         e, d, ab = self._e_l, self._d_l, self._ab_l
         lo, hi = self._lo_l, self._hi_l
         lv, uv, qv = self._lv, self._uv, self._qv
-        big = self.QP_DATA_MAX
+        big = self.qp_data_max
         for i in range(n):
             a = sa[i]
             t = st[i]
@@ -720,7 +722,7 @@ class TrackingController:
             except np.linalg.LinAlgError:
                 x[:n] = 0.0
         x[2 * n:] = 0.0
-        if not np.isfinite(x).all() or np.abs(x).max() > self.QP_DATA_MAX:
+        if not np.isfinite(x).all() or np.abs(x).max() > self.qp_data_max:
             x[:] = 0.0
         self._osqp.warm_start(x=x, y=np.zeros(3 * n))
         self._osqp.update_settings(rho=self.config.osqp.rho)

@@ -162,12 +162,12 @@ def test_solver_recovers_after_one_absurd_tick_and_reset_clears_it(gate: bool,
     """Issue 13: one tick with a finite but absurd interaction torque used to leave OSQP at
     max_iter for every later tick (SOLVER_FAILURE_STREAK latched, no reset could clear it).
     Now the QP data are range-checked before OSQP (``gate``) and a failed solve restarts the
-    warm start; with the gate off (``QP_DATA_MAX = inf``) the restart alone recovers."""
+    warm start; with the gate off (``qp_data_max = inf``) the restart alone recovers."""
     ctrl = SafeController(MODEL, ControllerConfig(osqp=dataclasses.replace(
         OsqpConfig(), time_limit_s=1.0)), SafetyConfig(enable_ramp_s=0.05))
     assert ctrl.controller.solver == "osqp"
     if not gate:
-        ctrl.controller.QP_DATA_MAX = math.inf
+        ctrl.controller.qp_data_max = math.inf
     inp = ctrl.inputs()
     t = _walk(ctrl, inp, 0, {})
     assert ctrl.enable(t)
