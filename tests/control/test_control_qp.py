@@ -243,7 +243,10 @@ def test_two_actuated_closed_loop(hip_knee_model: LegModel) -> None:
 
 
 def test_rate_and_torque_limits_hold_under_a_huge_demand(knee_model: LegModel) -> None:
-    ctrl = TrackingController(knee_model, ControllerConfig())
+    # OSQP's time limit is wall time: lifted so that a loaded machine does not turn a solve
+    # into a fallback (seen: 2.9999956 instead of 3.0 after a time_limit_reached)
+    ctrl = TrackingController(knee_model, ControllerConfig(
+        osqp=dataclasses.replace(OsqpConfig(), time_limit_s=1.0)))
     taus = []
     for _ in range(100):
         taus.append(ctrl.step(A([0.0, 0.2]), A([0.0, 0.0]), None, A([1.9]), A([0.0]), A([0.0]),
