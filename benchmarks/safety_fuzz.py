@@ -253,7 +253,7 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
                     for r in mon.faults:
                         faults[r.name] += 1
                     ctrl.reset(now)
-            elif st is SafetyState.ACTIVE and rnd() < 1 / 3000:
+            elif st is SafetyState.ACTIVE and rnd() < 1 / 1000:
                 ctrl.stop(now)
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0

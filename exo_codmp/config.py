@@ -379,7 +379,8 @@ class SafetyConfig:
         ``interaction_stuck_s`` (s; the moving time adds up over the freeze, so the brief
         slow phases of gait around a reversal do not restart it). A constant reading at rest
         or while the joint creeps never latches. ``None``: not checked (also when no
-        interaction sensor is fitted, ``interaction_timeout_s = None``).
+        interaction sensor is fitted, ``interaction_timeout_s = None``). A joint whose reading
+        has only ever been exactly 0 (an absent sensor reported as 0 N·m) is not checked.
     """
 
     dt_s: float = 0.001

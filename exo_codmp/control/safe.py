@@ -129,7 +129,6 @@ class SafeController:
         self._f_mstep = mon._step_max[0]
         self._f_mlimits = (mon._q_min[0], mon._q_max[0], mon._qd_max[0], mon._int_max[0])
         self._f_timeouts = (sc.actuator_timeout_s, sc.temperature_max_c)
-        self._f_qd1 = [0.0]  # the actuated joint's velocity, for monitor.interaction_stuck
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
@@ -275,9 +274,7 @@ class SafeController:
             return None
         # the monitor's stuck-sensor check (idempotent within a tick: the general path may
         # repeat it if this path gives up below)
-        qd1 = self._f_qd1
-        qd1[0] = qda
-        if mon.interaction_stuck(now_s, tis, qd1):
+        if mon.interaction_stuck_one(now_s, ti, qda):
             return None
         # ---- TrackingController._step: the torque box (tau_limit = the ACTIVE tau_max)
         lim = self._f_lim

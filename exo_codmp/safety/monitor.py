@@ -198,6 +198,7 @@ class SafetyMonitor:
         self._stuck_speed = config.stuck_joint_speed_rad_s
         self._stuck_value = [math.nan] * n
         self._stuck_moving_s = [0.0] * n
+        self._stuck_live = [False] * n  # a non-zero reading seen: the joint has a sensor
         self._stuck_t = -math.inf
 
     # ------------------------------------------------------------------ properties
@@ -398,29 +399,51 @@ class SafetyMonitor:
         full step may both call it in one tick). Inputs are assumed finite here (the other
         checks judge them); a clock going back adds nothing. Always False when the check is
         off (``interaction_stuck_s = None`` or no interaction sensor).
+
+        A joint whose reading has never been anything but exactly 0.0 is taken as having no
+        interaction sensor (the documented way to report an absent one, e.g. the hip of a
+        hip + knee exoskeleton with a knee cuff sensor) and is not judged; once it has read
+        non-zero it is, a later freeze at 0.0 included. A sensor frozen at exactly 0.0 from
+        the start is therefore not detected.
         """
-        limit = self._stuck_s
-        if limit is None:
+        if self._stuck_s is None:
             return False
-        dt = now_s - self._stuck_t
-        if not dt >= 0.0:  # first call, NaN or a clock going back
-            dt = 0.0
-        if dt == math.inf:
-            dt = 0.0
-        self._stuck_t = now_s if now_s - now_s == 0.0 else self._stuck_t
-        last, moving = self._stuck_value, self._stuck_moving_s
-        speed = self._stuck_speed
+        t_prev = self._stuck_t
+        if now_s - now_s == 0.0:  # finite
+            self._stuck_t = now_s
         stuck = False
+        joint = self._stuck_joint
         for i in range(self.n):
-            v = interaction_nm[i]
-            if v != last[i]:  # changed, or NaN
-                last[i] = v
-                moving[i] = 0.0
-            elif abs(qd_rad_s[i]) > speed:
-                m = moving[i] = moving[i] + dt
-                if m >= limit:
-                    stuck = True
+            if joint(i, interaction_nm[i], qd_rad_s[i], now_s - t_prev):
+                stuck = True
         return stuck
+
+    def interaction_stuck_one(self, now_s: float, interaction_nm: float,
+                              qd_rad_s: float) -> bool:
+        """:meth:`interaction_stuck` for joint 0 of a one-joint monitor, given plain finite
+        floats and a finite ``now_s`` not before the last one (the controller's 1-DoF fast
+        path, which checks all that first): the same state, the same result."""
+        t_prev = self._stuck_t
+        self._stuck_t = now_s
+        return self._stuck_joint(0, interaction_nm, qd_rad_s, now_s - t_prev)
+
+    def _stuck_joint(self, i: int, v: float, qd: float, dt: float) -> bool:
+        """One joint's step of the stuck check (``dt``: time since the previous call)."""
+        last = self._stuck_value
+        if v != last[i]:  # changed, or NaN
+            last[i] = v
+            self._stuck_moving_s[i] = 0.0
+            if v:
+                self._stuck_live[i] = True
+            return False
+        if not (self._stuck_live[i] and abs(qd) > self._stuck_speed):
+            return False
+        if not 0.0 <= dt < math.inf:  # the first call, NaN, or a clock going back
+            dt = 0.0
+        m = self._stuck_moving_s[i] + dt
+        self._stuck_moving_s[i] = m
+        limit = self._stuck_s
+        return limit is not None and m >= limit
 
     def _all_conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
         """Every fault condition that holds, by name (the full check)."""

@@ -422,3 +422,23 @@ def test_stuck_settings_are_checked(bad: dict[str, float]) -> None:
     with pytest.raises(InputError) as err:
         SafetyConfig(**bad)  # type: ignore[arg-type]
     assert err.value.key == next(iter(bad))
+
+
+def test_a_joint_that_never_read_non_zero_has_no_sensor_but_a_later_zero_freeze_counts() -> None:
+    """Two joints: the hip's reading is always exactly 0 (no sensor there), the knee's is live
+    and then freezes at 0.0: only the knee's freeze latches, and only once it moved 0.2 s."""
+    cfg = SafetyConfig(q_min_rad=(-0.8, -0.15), q_max_rad=(1.5, 2.2), tau_max_nm=(30.0, 18.0),
+                       tau_rate_max_nm_s=(600.0, 500.0), foot_timeout_s=0.05)
+    mon = SafetyMonitor(cfg, 2)
+    t = 0.0
+    for k in range(1500):
+        t = k * DT
+        inp = fresh(t, n=2)
+        inp.joint_qd_rad_s[:] = [_gait_qd(t), _gait_qd(t + 0.3)]
+        inp.interaction_nm[:] = [0.0, 2.0 * math.sin(7 * t) if t < 1.0 else 0.0]
+        mon.step(t, inp)
+        if k == 0:
+            assert mon.enable(t)
+        if t < 1.15:
+            assert FaultReason.SENSOR_STUCK not in mon.active_conditions, t
+    assert mon.faults == {FaultReason.SENSOR_STUCK}
