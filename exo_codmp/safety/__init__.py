@@ -11,7 +11,7 @@ Public API
 ``STALE_INTERACTION_SENSOR``, ``STALE_IMU``, ``STALE_FOOT``, ``POSITION_LIMIT``,
 ``VELOCITY_LIMIT``, ``INTERACTION_TORQUE_LIMIT``, ``OVER_TEMPERATURE``, ``ACTUATOR_ERROR``,
 ``BUS_ERROR``, ``DEADLINE_MISS``, ``SOLVER_FAILURE_STREAK``, ``OPERATOR_STOP``,
-``CLOCK_ERROR``).
+``CLOCK_ERROR``, ``SENSOR_STUCK``).
 ``Reaction``: enum ``ZERO_TORQUE``, ``DAMPING``; ``FAULT_REACTIONS: dict[FaultReason,
 Reaction]`` (the fault table).
 ``SafetyInputs(n_joints=1)``: a mutable record the caller fills in place every tick:
@@ -32,6 +32,8 @@ that must be finite: references, the measured hip state), ``solver_ok``, ``bus_e
     ``limits_nm(now_s) -> tuple[float, ...]`` (the torque limit the controller may use this
     tick: ``tau_max`` in ACTIVE, ramped in ENABLING, fading in SAFE_STOP, ``damping_tau_max``
     in a DAMPING fault, 0 otherwise);
+    ``interaction_stuck(now_s, interaction_nm, qd_rad_s) -> bool`` (the SENSOR_STUCK check,
+    advanced by ``step``; idempotent within one ``now_s``);
     attribute ``refused_reasons`` (frozenset, why the last enable/reset was refused);
     properties ``state``, ``fault`` (first latched reason or None), ``faults`` (frozenset of
     latched reasons), ``reaction``, ``active_conditions`` (frozenset, last step), ``command_nm``
