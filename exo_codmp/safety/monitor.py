@@ -412,9 +412,15 @@ class SafetyMonitor:
         if now_s - now_s == 0.0:  # finite
             self._stuck_t = now_s
         stuck = False
-        joint = self._stuck_joint
+        last = self._stuck_value
         for i in range(self.n):
-            if joint(i, interaction_nm[i], qd_rad_s[i], now_s - t_prev):
+            v = interaction_nm[i]
+            if v != last[i]:  # changed, or NaN (the common tick: _stuck_joint's first branch)
+                last[i] = v
+                self._stuck_moving_s[i] = 0.0
+                if v:
+                    self._stuck_live[i] = True
+            elif self._stuck_joint(i, v, qd_rad_s[i], now_s - t_prev):
                 stuck = True
         return stuck
 
@@ -425,6 +431,13 @@ class SafetyMonitor:
         path, which checks all that first): the same state, the same result."""
         t_prev = self._stuck_t
         self._stuck_t = now_s
+        last = self._stuck_value
+        if interaction_nm != last[0]:  # the common tick: _stuck_joint's first branch, inline
+            last[0] = interaction_nm
+            self._stuck_moving_s[0] = 0.0
+            if interaction_nm:
+                self._stuck_live[0] = True
+            return False
         return self._stuck_joint(0, interaction_nm, qd_rad_s, now_s - t_prev)
 
     def _stuck_joint(self, i: int, v: float, qd: float, dt: float) -> bool:
