@@ -129,6 +129,8 @@ class SafeController:
         self._f_mstep = mon._step_max[0]
         self._f_mlimits = (mon._q_min[0], mon._q_max[0], mon._qd_max[0], mon._int_max[0])
         self._f_timeouts = (sc.actuator_timeout_s, sc.temperature_max_c)
+        self._f_stuck_one = mon.interaction_repeat_one  # bound once
+        self._f_ti_prev = math.nan  # the interaction reading of this path's previous tick
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
@@ -272,10 +274,13 @@ class SafeController:
         total = now_s + t_act + temp + sum(q) + sum(qd) + sum(qms) + sum(refs) + ti + stamps
         if not total - total == 0.0:
             return None
-        # the monitor's stuck-sensor check (idempotent within a tick: the general path may
-        # repeat it if this path gives up below)
-        if mon.interaction_stuck_one(now_s, ti, qda):
-            return None
+        # the monitor's stuck-sensor check, on a reading repeated from this path's previous
+        # tick only (idempotent within a tick: the general path may repeat it below)
+        if ti == self._f_ti_prev:
+            if self._f_stuck_one(now_s, ti, qda):
+                return None
+        else:
+            self._f_ti_prev = ti
         # ---- TrackingController._step: the torque box (tau_limit = the ACTIVE tau_max)
         lim = self._f_lim
         cmd = mon._cmd

@@ -33,7 +33,8 @@ that must be finite: references, the measured hip state), ``solver_ok``, ``bus_e
     tick: ``tau_max`` in ACTIVE, ramped in ENABLING, fading in SAFE_STOP, ``damping_tau_max``
     in a DAMPING fault, 0 otherwise);
     ``interaction_stuck(now_s, interaction_nm, qd_rad_s) -> bool`` (the SENSOR_STUCK check,
-    advanced by ``step``; idempotent within one ``now_s``);
+    advanced by ``step``; idempotent within one ``now_s``; ``interaction_repeat_one`` is its
+    one-joint entry for the controller's fast path);
     attribute ``refused_reasons`` (frozenset, why the last enable/reset was refused);
     properties ``state``, ``fault`` (first latched reason or None), ``faults`` (frozenset of
     latched reasons), ``reaction``, ``active_conditions`` (frozenset, last step), ``command_nm``

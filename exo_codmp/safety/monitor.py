@@ -198,7 +198,11 @@ class SafetyMonitor:
         self._stuck_speed = config.stuck_joint_speed_rad_s
         self._stuck_value = [math.nan] * n
         self._stuck_moving_s = [0.0] * n
-        self._stuck_live = [False] * n  # a non-zero reading seen: the joint has a sensor
+        # a non-zero reading seen: the joint has a sensor (the one joint of a one-joint
+        # monitor has it by construction: interaction_timeout_s is set)
+        self._stuck_live = [n == 1] * n
+        # a gap between two calls longer than this restarts the count (see _stuck_joint)
+        self._stuck_gap = 2.5 * config.dt_s
         self._stuck_t = -math.inf
 
     # ------------------------------------------------------------------ properties
@@ -403,8 +407,8 @@ class SafetyMonitor:
         A joint whose reading has never been anything but exactly 0.0 is taken as having no
         interaction sensor (the documented way to report an absent one, e.g. the hip of a
         hip + knee exoskeleton with a knee cuff sensor) and is not judged; once it has read
-        non-zero it is, a later freeze at 0.0 included. A sensor frozen at exactly 0.0 from
-        the start is therefore not detected.
+        non-zero it is, a later freeze at 0.0 included (a one-joint monitor's joint always
+        is). A gap of more than 2.5 ticks between two calls restarts the count.
         """
         if self._stuck_s is None:
             return False
@@ -424,20 +428,16 @@ class SafetyMonitor:
                 stuck = True
         return stuck
 
-    def interaction_stuck_one(self, now_s: float, interaction_nm: float,
-                              qd_rad_s: float) -> bool:
-        """:meth:`interaction_stuck` for joint 0 of a one-joint monitor, given plain finite
-        floats and a finite ``now_s`` not before the last one (the controller's 1-DoF fast
-        path, which checks all that first): the same state, the same result."""
+    def interaction_repeat_one(self, now_s: float, interaction_nm: float,
+                               qd_rad_s: float) -> bool:
+        """:meth:`interaction_stuck` for joint 0 of a one-joint monitor, called by the
+        controller's 1-DoF fast path only on a tick whose reading equals its previous tick's
+        (the common tick, a changed reading, costs the fast path one comparison and no call),
+        with plain finite floats and a finite ``now_s`` not before the last one. Ticks the
+        monitor was not told about count as changes: the count restarts on a reading other
+        than the last one it saw, or after a gap of more than 2.5 ticks (``_stuck_joint``)."""
         t_prev = self._stuck_t
         self._stuck_t = now_s
-        last = self._stuck_value
-        if interaction_nm != last[0]:  # the common tick: _stuck_joint's first branch, inline
-            last[0] = interaction_nm
-            self._stuck_moving_s[0] = 0.0
-            if interaction_nm:
-                self._stuck_live[0] = True
-            return False
         return self._stuck_joint(0, interaction_nm, qd_rad_s, now_s - t_prev)
 
     def _stuck_joint(self, i: int, v: float, qd: float, dt: float) -> bool:
@@ -449,10 +449,13 @@ class SafetyMonitor:
             if v:
                 self._stuck_live[i] = True
             return False
+        if not 0.0 <= dt <= self._stuck_gap:
+            # the first call, NaN, a clock going back, or a gap (ticks not seen, a late
+            # tick): the count restarts, so an unseen change can never be counted as frozen
+            self._stuck_moving_s[i] = 0.0
+            return False
         if not (self._stuck_live[i] and abs(qd) > self._stuck_speed):
             return False
-        if not 0.0 <= dt < math.inf:  # the first call, NaN, or a clock going back
-            dt = 0.0
         m = self._stuck_moving_s[i] + dt
         self._stuck_moving_s[i] = m
         limit = self._stuck_s
