@@ -129,6 +129,8 @@ class SafeController:
         self._f_mstep = mon._step_max[0]
         self._f_mlimits = (mon._q_min[0], mon._q_max[0], mon._qd_max[0], mon._int_max[0])
         self._f_timeouts = (sc.actuator_timeout_s, sc.temperature_max_c)
+        self._f_stuck_one = mon.interaction_repeat_one  # bound once
+        self._f_ti_prev = math.nan  # the interaction reading of this path's previous tick
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
@@ -146,8 +148,16 @@ class SafeController:
         self.monitor.stop(now_s)
 
     def reset(self, now_s: float) -> bool:
-        """Clear a latched fault (refused while its cause persists)."""
-        return self.monitor.reset(now_s)
+        """Clear a latched fault (refused while its cause persists): the documented reset.
+
+        The QP solver is restarted first (:meth:`TrackingController.reset`: set up again
+        from scratch if it failed since its last set-up), so a SOLVER_FAILURE_STREAK is
+        cleared with it (``SafetyMonitor.reset(solver_restarted=True)``); a solver that
+        still fails latches it again after ``max_solver_failures`` ticks."""
+        if self.monitor.state is not SafetyState.FAULT:
+            return self.monitor.reset(now_s)  # nothing latched: refused, solver untouched
+        self.controller.reset()
+        return self.monitor.reset(now_s, solver_restarted=True)
 
     def step(self, now_s: float, inp: ControlInputs) -> tuple[float, ...]:
         """One tick. Returns the final torque command (n_act,) in N·m.
@@ -264,6 +274,13 @@ class SafeController:
         total = now_s + t_act + temp + sum(q) + sum(qd) + sum(qms) + sum(refs) + ti + stamps
         if not total - total == 0.0:
             return None
+        # the monitor's stuck-sensor check, on a reading repeated from this path's previous
+        # tick only (idempotent within a tick: the general path may repeat it below)
+        if ti == self._f_ti_prev:
+            if self._f_stuck_one(now_s, ti, qda):
+                return None
+        else:
+            self._f_ti_prev = ti
         # ---- TrackingController._step: the torque box (tau_limit = the ACTIVE tau_max)
         lim = self._f_lim
         cmd = mon._cmd

@@ -70,6 +70,7 @@ class FaultReason(enum.Enum):
     SOLVER_FAILURE_STREAK = "solver_failure_streak"
     OPERATOR_STOP = "operator_stop"
     CLOCK_ERROR = "clock_error"
+    SENSOR_STUCK = "sensor_stuck"
 
 
 class Reaction(enum.Enum):
@@ -97,6 +98,7 @@ FAULT_REACTIONS: dict[FaultReason, Reaction] = {
     FaultReason.SOLVER_FAILURE_STREAK: R.DAMPING,
     FaultReason.OPERATOR_STOP: R.ZERO_TORQUE,
     FaultReason.CLOCK_ERROR: R.ZERO_TORQUE,
+    FaultReason.SENSOR_STUCK: R.DAMPING,
 }
 
 
@@ -189,6 +191,19 @@ class SafetyMonitor:
         self._temp_max = config.temperature_max_c
         self._ramp_s = config.enable_ramp_s
         self._fade_s = config.fade_out_s
+        # the stuck-sensor check (interaction_stuck): per joint, the last reading and the
+        # moving time it has been frozen for
+        self._stuck_s = (config.interaction_stuck_s
+                         if config.interaction_timeout_s is not None else None)
+        self._stuck_speed = config.stuck_joint_speed_rad_s
+        self._stuck_value = [math.nan] * n
+        self._stuck_moving_s = [0.0] * n
+        # a non-zero reading seen: the joint has a sensor (the one joint of a one-joint
+        # monitor has it by construction: interaction_timeout_s is set)
+        self._stuck_live = [n == 1] * n
+        # a gap between two calls longer than this restarts the count (see _stuck_joint)
+        self._stuck_gap = 2.5 * config.dt_s
+        self._stuck_t = -math.inf
 
     # ------------------------------------------------------------------ properties
     @property
@@ -252,9 +267,19 @@ class SafetyMonitor:
             self._state = SafetyState.SAFE_STOP
             self._t_enter = float(now_s) if math.isfinite(now_s) else self._last_now
 
-    def reset(self, now_s: float) -> bool:
+    def reset(self, now_s: float, *, solver_restarted: bool = False) -> bool:
         """FAULT -> DISABLED, refused (False) while any condition seen in the last step
-        persists (``refused_reasons`` names them); the latched faults are cleared."""
+        persists (``refused_reasons`` names them); the latched faults are cleared.
+
+        ``solver_restarted``: the caller has set its QP solver up again from scratch
+        (:meth:`exo_codmp.control.SafeController.reset` does): the failure streak counts a
+        solver that no longer exists, so it is cleared and SOLVER_FAILURE_STREAK does not
+        refuse the reset (a solver that still fails latches it again after
+        ``max_solver_failures`` ticks, and ``enable`` is refused meanwhile)."""
+        if solver_restarted:
+            self._solver_streak = 0
+            if FaultReason.SOLVER_FAILURE_STREAK in self._active:
+                self._active = frozenset(self._active) - {FaultReason.SOLVER_FAILURE_STREAK}
         self.refused_reasons = frozenset(self._active)
         if self._state is not SafetyState.FAULT or self._active:
             return False
@@ -352,8 +377,89 @@ class SafetyMonitor:
             # what the full check does with deadline_missed False and solver_ok True
             self._deadline_streak = 0
             self._solver_streak = 0
+            if self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s):
+                return {FaultReason.SENSOR_STUCK}
             return _NONE
-        return self._all_conditions(now_s, inp)
+        found = self._all_conditions(now_s, inp)
+        try:
+            stuck = self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s)
+        except (TypeError, ValueError, IndexError, ArithmeticError):
+            stuck = False  # unreadable inputs: NON_FINITE_INPUT names them
+        if stuck:
+            found.add(FaultReason.SENSOR_STUCK)
+        return found
+
+    # ------------------------------------------------------------------ stuck sensor
+    def interaction_stuck(self, now_s: float, interaction_nm: Sequence[float],
+                          qd_rad_s: Sequence[float]) -> bool:
+        """Advance the stuck-sensor check to ``now_s``; True if SENSOR_STUCK holds.
+
+        Per actuated joint: while the interaction reading stays bit-identical, the time
+        during which ``|qd| > stuck_joint_speed_rad_s`` adds up (each step counts the time
+        since the previous call); the condition holds once it reaches
+        ``interaction_stuck_s``. A reading that changes (or is NaN) restarts it; a joint at
+        rest adds nothing, so a constant reading at rest never latches. Calling it twice for
+        the same ``now_s`` adds nothing the second time (the controller's fast path and the
+        full step may both call it in one tick). Inputs are assumed finite here (the other
+        checks judge them); a clock going back adds nothing. Always False when the check is
+        off (``interaction_stuck_s = None`` or no interaction sensor).
+
+        A joint whose reading has never been anything but exactly 0.0 is taken as having no
+        interaction sensor (the documented way to report an absent one, e.g. the hip of a
+        hip + knee exoskeleton with a knee cuff sensor) and is not judged; once it has read
+        non-zero it is, a later freeze at 0.0 included (a one-joint monitor's joint always
+        is). A gap of more than 2.5 ticks between two calls restarts the count.
+        """
+        if self._stuck_s is None:
+            return False
+        t_prev = self._stuck_t
+        if now_s - now_s == 0.0:  # finite
+            self._stuck_t = now_s
+        stuck = False
+        last = self._stuck_value
+        for i in range(self.n):
+            v = interaction_nm[i]
+            if v != last[i]:  # changed, or NaN (the common tick: _stuck_joint's first branch)
+                last[i] = v
+                self._stuck_moving_s[i] = 0.0
+                if v:
+                    self._stuck_live[i] = True
+            elif self._stuck_joint(i, v, qd_rad_s[i], now_s - t_prev):
+                stuck = True
+        return stuck
+
+    def interaction_repeat_one(self, now_s: float, interaction_nm: float,
+                               qd_rad_s: float) -> bool:
+        """:meth:`interaction_stuck` for joint 0 of a one-joint monitor, called by the
+        controller's 1-DoF fast path only on a tick whose reading equals its previous tick's
+        (the common tick, a changed reading, costs the fast path one comparison and no call),
+        with plain finite floats and a finite ``now_s`` not before the last one. Ticks the
+        monitor was not told about count as changes: the count restarts on a reading other
+        than the last one it saw, or after a gap of more than 2.5 ticks (``_stuck_joint``)."""
+        t_prev = self._stuck_t
+        self._stuck_t = now_s
+        return self._stuck_joint(0, interaction_nm, qd_rad_s, now_s - t_prev)
+
+    def _stuck_joint(self, i: int, v: float, qd: float, dt: float) -> bool:
+        """One joint's step of the stuck check (``dt``: time since the previous call)."""
+        last = self._stuck_value
+        if v != last[i]:  # changed, or NaN
+            last[i] = v
+            self._stuck_moving_s[i] = 0.0
+            if v:
+                self._stuck_live[i] = True
+            return False
+        if not 0.0 <= dt <= self._stuck_gap:
+            # the first call, NaN, a clock going back, or a gap (ticks not seen, a late
+            # tick): the count restarts, so an unseen change can never be counted as frozen
+            self._stuck_moving_s[i] = 0.0
+            return False
+        if not (self._stuck_live[i] and abs(qd) > self._stuck_speed):
+            return False
+        m = self._stuck_moving_s[i] + dt
+        self._stuck_moving_s[i] = m
+        limit = self._stuck_s
+        return limit is not None and m >= limit
 
     def _all_conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
         """Every fault condition that holds, by name (the full check)."""
