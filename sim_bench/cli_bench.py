@@ -224,7 +224,7 @@ def run_bench(
     from exo_codmp.runtime.clock import LockstepClock, MonotonicClock
     from exo_codmp.runtime.controller import ExoController, RecoveryConfig
     from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.recorder import write_session
+    from exo_codmp.runtime.stream import begin_session
     from sim_bench import Bench
 
     model = model_path if model_path is not None else default_model_path()
@@ -243,10 +243,18 @@ def run_bench(
             bench = Bench(scenario, channel=ch, interface="virtual", lockstep=not realtime)
             host_bus = can.Bus(interface="virtual", channel=ch, preserve_timestamps=False)
         ctl = None
+        session = None
+        finished = False
         try:
             ctl = ExoController.from_config(
                 cfg, bus=host_bus, recovery=RecoveryConfig(auto_reenable=True),
                 listeners=tuple(listeners))
+            if record_dir is not None:
+                # --record's folder is prepared here (the output contract's check runs
+                # first); the session is streamed into it from the loop's idle time
+                session = begin_session(record_dir, _recorder(ctl), name=f"bench {scenario.name}",
+                                        comments=(f"recorded by exo-codmp bench "
+                                                  f"{scenario.name}",))
             truth = _TruthLog(n_ticks + 8)
             mono = MonotonicClock() if realtime else None
 
@@ -270,7 +278,8 @@ def run_bench(
                 clock = LockstepClock(advance, max_dt_s=scenario.dt_s)
             period = scenario.dt_s
             loop = FixedRateLoop(ctl.tick, rate_hz=1.0 / period, clock=clock,
-                                 realtime=realtime, capacity=n_ticks + 8)
+                                 realtime=realtime, capacity=n_ticks + 8,
+                                 idle=session.pump if session is not None else None)
             stop_info: dict[str, Any] = {}
 
             def on_stop(reason: str) -> None:
@@ -285,11 +294,13 @@ def run_bench(
             summary["bus"] = bus
             recorded = _recording(ctl)
             arrays = {**recorded, **{f"truth_{k}": v for k, v in truth.arrays().items()}}
-            if record_dir is not None:
-                write_session(record_dir, recorded,
-                              session={**summary, "config": _config_dict(cfg)},
-                              name=f"bench {scenario.name}")
+            if session is not None:
+                session.finish(str(stop_info.get("reason", res.stop_reason)),
+                               {**summary, "config": _config_dict(cfg)})
+            finished = True
         finally:
+            if session is not None and not finished:
+                session.stream.close()  # the rows so far stay on disk, the entry "recording"
             if ctl is not None:
                 ctl.close()
             host_bus.shutdown()
@@ -306,12 +317,17 @@ def run_bench(
     return BenchRun(summary, arrays)
 
 
-def _recording(ctl: Any) -> dict[str, np.ndarray]:
-    """The session columns a bench run recorded (``bench_runtime_config`` always records)."""
+def _recorder(ctl: Any) -> Any:
+    """The controller's session recorder (``bench_runtime_config`` always records)."""
     rec = ctl.recorder
     if rec is None:
         raise RuntimeError("the bench's controller has no recorder")
-    return dict(rec.column_dict())
+    return rec
+
+
+def _recording(ctl: Any) -> dict[str, np.ndarray]:
+    """The session columns a bench run recorded."""
+    return dict(_recorder(ctl).column_dict())
 
 
 def _config_dict(cfg: Any) -> dict[str, Any]:

@@ -55,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvalConfig(cycles=args.cycles, method=args.method, baseline=args.baseline,
                      learner=learner)
     ds = load_dataset(args.dataset)
+    for entry in ds.trials:
+        if entry.cut_short:  # a recording that never finished: its complete rows are used
+            print(f"exo-codmp fit: warning: pair {entry.pair} trial {entry.trial} "
+                  f"({entry.file}) was cut short: its recording did not finish (status = "
+                  "\"recording\"); fitting its complete rows", file=sys.stderr)
     result = evaluate_dataset(ds, cfg, label=str(args.dataset))
     write_evaluation(result, ds, args.out, plots=not args.no_plots)
     if args.json:

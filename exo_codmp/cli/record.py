@@ -4,9 +4,14 @@
 
 Samples the rig's sensors (see :mod:`exo_codmp.runtime.acquisition`) until ``--duration``
 seconds after the first frame, until the rig has been silent for ``stop_after_silence_s``, or
-until SIGINT/SIGTERM; then appends the trial to ``DATASET`` (created with the config's
-``[[participants]]`` if it does not exist) and prints what the dataset reader finds in it
-(heel strikes and cycles per participant). A progress line is kept up to date on stderr.
+until SIGINT/SIGTERM, into a new trial of ``DATASET`` (created with the config's
+``[[participants]]`` if it does not exist). The trial is streamed: its CSV and its
+``[[trials]]`` entry (``status = "recording"``) are written before the first sample, the
+samples are appended as they are taken (from the loop's idle time, fsync'd every 0.25 s: a
+crash loses at most about the last half second), and a clean stop completes the entry
+(``status = "complete"``, samples, duration, stop reason). Earlier trials' files are never
+touched. Then it prints what the dataset reader finds in the trial (heel strikes and cycles
+per participant). A progress line is kept up to date on stderr.
 """
 
 from __future__ import annotations
@@ -50,13 +55,19 @@ class _Progress:
         if not force and t_s - self.last < self.every_s:
             return
         self.last = t_s
-        elapsed = 0.0 if math.isnan(rec.t_first_s) else t_s - rec.t_first_s
-        msg = (f"\rrecording: {elapsed:7.2f} s  {rec.samples} samples  {rec.frames()} frames  "
-               f"{rec.lost()} lost" if not math.isnan(rec.t_first_s)
+        self._show(t_s - rec.t_first_s if not math.isnan(rec.t_first_s) else 0.0, rec)
+
+    def _show(self, elapsed_s: float, rec: Any) -> None:
+        msg = (f"\rrecording: {elapsed_s:7.2f} s  {rec.samples} samples  {rec.frames()} "
+               f"frames  {rec.lost()} lost" if not math.isnan(rec.t_first_s)
                else "\rwaiting for the rig's first frame...")
         self.stream.write(msg + "   ")
         self.stream.flush()
         self.shown = True
+
+    def final(self, rec: Any) -> None:
+        """The last line: the trial's duration (first to last frame) and its samples."""
+        self._show(rec.duration_s, rec)
 
     def done(self) -> None:
         if self.shown:
@@ -72,8 +83,10 @@ def record_trial(
     timeout_s: float,
     progress: Any = None,
     handle_signals: bool = True,
+    idle: Any = None,
 ) -> str:
-    """Run the acquisition loop until done; return why it stopped."""
+    """Run the acquisition loop until done; return why it stopped. ``idle`` (e.g.
+    :meth:`exo_codmp.runtime.stream.TrialStream.pump`) runs while the loop waits."""
     from exo_codmp.runtime.loop import FixedRateLoop
 
     cfg = rec.config
@@ -94,7 +107,7 @@ def record_trial(
             loop.request_stop("rig silent")
 
     loop = FixedRateLoop(tick, rate_hz=cfg.sample_rate_hz, clock=clock,
-                         handle_signals=handle_signals)
+                         handle_signals=handle_signals, idle=idle)
     res = loop.run()
     return res.stop_reason
 
@@ -102,21 +115,35 @@ def record_trial(
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from exo_codmp.dataset import load_dataset, write_dataset
+    from exo_codmp._atomic import atomic_write_text
+    from exo_codmp.dataset import (
+        abandon_trial,
+        begin_dataset,
+        begin_trial,
+        finish_trial,
+        load_dataset,
+        remove_empty_dataset,
+    )
+    from exo_codmp.dataset.reader import TOML_NAME
     from exo_codmp.hw import CanNode, open_bus
     from exo_codmp.runtime.acquisition import RigRecorder, load_rig_config
     from exo_codmp.runtime.clock import MonotonicClock
-    from exo_codmp.runtime.recorder import append_recorded_trial
+    from exo_codmp.runtime.recorder import session_json_text
+    from exo_codmp.runtime.stream import TrialStream
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
     cfg = load_rig_config(args.config)
     out = Path(args.out)
-    if not (out / "dataset.toml").exists():
+    # The output folder is prepared here (the output contract's check on --out runs first):
+    # a new dataset gets its dataset.toml, an existing one only the new trial's CSV and entry.
+    created = not (out / TOML_NAME).exists()
+    folder_created = not out.exists()
+    if created:
         if not cfg.participants:
             raise InputError(f"{out} is not a dataset and the config has no [[participants]] "
                              "to create it with", source=args.config, key="participants")
-        write_dataset(out, name=out.name, participants=list(cfg.participants), trials=[])
+        begin_dataset(out, name=out.name or "recorded", participants=list(cfg.participants))
     ds = load_dataset(out)
     if args.pair not in ds.pairs:
         raise InputError(f"unknown pair {args.pair}", source=ds.toml_path, key="participants")
@@ -126,27 +153,44 @@ def run(args: argparse.Namespace) -> int:
     bus = open_bus(**cfg.bus.kwargs())
     node = CanNode(bus, owns_bus=True, send_errors="count")
     progress = _Progress(sys.stderr)
+    stream = None
     try:
         rec = RigRecorder(node, cfg)
+        columns = rec.stream_columns()
+        yaw0 = cfg.yaw0_deg if "force_n" in columns else None
+        comment = "recorded by exo-codmp record"
+        try:
+            _, csv_path = begin_trial(out, pair=args.pair, trial=args.trial, columns=columns,
+                                      yaw0_deg=yaw0, comments=(comment,))
+        except BaseException:
+            if created:  # leave nothing of ours behind
+                remove_empty_dataset(out, remove_folder=folder_created)
+            raise
+        stream = TrialStream(rec.recorder, csv_path, columns, ready=lambda: rec.samples)
         reason = record_trial(rec, clock=MonotonicClock(), duration_s=args.duration,
-                              timeout_s=args.timeout, progress=progress)
-        progress(math.inf, rec, force=True)
+                              timeout_s=args.timeout, progress=progress, idle=stream.pump)
+        progress.final(rec)
     finally:
         progress.done()
         node.close()
-    if rec.samples == 0:
+        rows = stream.close() if stream is not None else 0
+    if rows == 0:
+        abandon_trial(out, pair=args.pair, trial=args.trial)
+        if created:
+            remove_empty_dataset(out, remove_folder=folder_created)
         print(f"exo-codmp record: no frame from the rig ({reason}); nothing written",
               file=sys.stderr)
         return 1
     cols = rec.columns()
-    session = {"stop_reason": reason, "samples": rec.samples, "frames": rec.frames(),
+    finish_trial(out, pair=args.pair, trial=args.trial, samples=rows,
+                 duration_s=float(cols["time_s"][-1]), stop_reason=reason,
+                 columns=cols if tuple(cols) != columns else None,
+                 comments=(comment,))
+    session = {"stop_reason": reason, "samples": rows, "frames": rec.frames(),
                "frames_lost": rec.lost(), "sample_rate_hz": cfg.sample_rate_hz}
-    path = append_recorded_trial(out, cols, pair=args.pair, trial=args.trial,
-                                 yaw0_deg=cfg.yaw0_deg if "force_n" in cols else None,
-                                 session=session,
-                                 comments=(f"recorded by exo-codmp record ({reason})",))
+    atomic_write_text(csv_path.with_suffix(".session.json"), session_json_text(session))
     proc = load_dataset(out).process_trial(args.pair, args.trial)
-    print(f"wrote {path} ({rec.samples} samples, {cols['time_s'][-1]:.2f} s, stopped: "
+    print(f"wrote {csv_path} ({rows} samples, {cols['time_s'][-1]:.2f} s, stopped: "
           f"{reason})", file=sys.stderr)
     for role in ("P1", "P2"):
         hs = proc.heel_strikes_s.get(role)

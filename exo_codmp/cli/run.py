@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.runtime.config import load_runtime_config
     from exo_codmp.runtime.controller import ExoController, RecoveryConfig
     from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.recorder import write_session
+    from exo_codmp.runtime.stream import begin_session
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
@@ -115,6 +115,17 @@ def run(args: argparse.Namespace) -> int:
     if args.check:
         return check(cfg, listen_s=args.listen)
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
+    session = None
+    if args.record:
+        assert ctl.recorder is not None
+        try:
+            # --record's folder is prepared here (the output contract's check runs first); the
+            # session is streamed into it as it runs (a crash loses at most ~0.5 s)
+            session = begin_session(args.record, ctl.recorder, name="exo-codmp run",
+                                    comments=("recorded by exo-codmp run",))
+        except BaseException:
+            ctl.close()
+            raise
     clock = MonotonicClock()
     period = cfg.dt_s
     reset_requested = threading.Event()
@@ -142,22 +153,30 @@ def run(args: argparse.Namespace) -> int:
         stop_info["reason"] = reason
 
     # receive and decode the frames that arrive while the loop waits, so the tick's own poll
-    # finds little left to do (docs/runtime.md, "Real time over udp_multicast")
-    idle = None if ctl.threaded else ctl.node.prefetch
+    # finds little left to do (docs/runtime.md, "Real time over udp_multicast"); then write
+    # the recording's rows (never in the tick)
+    idle: Any = None if ctl.threaded else ctl.node.prefetch
+    if session is not None:
+        prefetch, pump = idle, session.pump
+        idle = pump if prefetch is None else (lambda now: prefetch(now) or pump(now))
     loop = FixedRateLoop(tick, rate_hz=cfg.rate_hz, clock=clock, on_stop=on_stop,
                          realtime=cfg.realtime, idle=idle)
     old = None
     if hasattr(signal, "SIGUSR1"):
         old = signal.signal(signal.SIGUSR1, lambda s, f: reset_requested.set())
     t0 = clock.now()
+    finished = False
     try:
         ctl.start(t0)
         res = loop.run(duration_s=args.duration)
+        finished = True
     finally:
         if old is not None:
             signal.signal(signal.SIGUSR1, old)
         print("", file=sys.stderr)
         ctl.close()
+        if session is not None and not finished:
+            session.stream.close()  # the rows so far stay on disk, the entry "recording"
     summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
                "realtime": res.realtime.to_dict()}
     lat = res.stats["tick_latency_us"]
@@ -167,10 +186,9 @@ def run(args: argparse.Namespace) -> int:
           f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
           f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
           file=sys.stderr)
-    if args.record and ctl.recorder is not None:
-        write_session(args.record, ctl.recorder.column_dict(), session=summary,
-                      name="exo-codmp run")
-        print(f"wrote {args.record}", file=sys.stderr)
+    if session is not None:
+        rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
+        print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
     if ctl.enable_failed is not None:
         return 1
     return 0

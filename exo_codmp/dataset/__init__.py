@@ -35,6 +35,10 @@ Public API
     class TrialEntry:
         pair: int; trial: int; file: str; yaw0_deg: float | None = None
         notes: str | None = None
+        # format 1.1, written by the recorders:
+        status: "recording" | "complete" | None = None; samples: int | None = None
+        duration_s: float | None = None; stop_reason: str | None = None
+        cut_short -> bool                 # status == "recording": a crash (or still running)
 
     @dataclass(frozen=True)
     class RawTrial:                       # the CSV as read, validated, NaN kept
@@ -45,6 +49,8 @@ Public API
         comments: tuple[str, ...]         # the '#' lines before the header, '#' stripped
         force_kind: "force_n+yaw_deg" | "force_sagittal_n" | None
         events_kind: dict[str, "smart_shoe" | "grf" | "heel_strike"]   # keyed "P1"/"P2"
+        cut_short: bool                   # entry "recording": complete rows only were read
+        ignored_tail_bytes: int           # the incomplete last row left out
         t_s -> ndarray (= columns["time_s"])
 
     @dataclass(frozen=True)
@@ -71,6 +77,15 @@ Public API
     append_trial(dataset_path, trial: NewTrial | mapping, *, float_format="%.10g") -> TrialEntry
         # writes the CSV (atomic), then rewrites dataset.toml atomically with the new
         # [[trials]] entry; pair must exist; (pair, trial) must be new.
+    begin_dataset(path, *, name, participants) -> Path   # dataset.toml, no trials
+    begin_trial(dataset_path, *, pair, trial, columns, file=None, yaw0_deg=None, notes=None,
+                comments=()) -> (TrialEntry, Path)
+        # a streamed trial: the CSV's header (never over a file), then its entry
+        # status = "recording"; the caller appends complete rows to the CSV
+    finish_trial(dataset_path, *, pair, trial, samples, duration_s, stop_reason,
+                 columns=None, comments=()) -> TrialEntry   # status = "complete"
+    abandon_trial(dataset_path, *, pair, trial)   # undo begin_trial of a trial with no row
+    remove_empty_dataset(dataset_path, *, remove_folder=False)   # undo begin_dataset
 
     @dataclass(frozen=True)
     class NewTrial:
@@ -116,7 +131,15 @@ from exo_codmp.dataset.model import (
     TrialProblem,
 )
 from exo_codmp.dataset.reader import Dataset, load_dataset
-from exo_codmp.dataset.writer import append_trial, write_dataset
+from exo_codmp.dataset.writer import (
+    abandon_trial,
+    append_trial,
+    begin_dataset,
+    begin_trial,
+    finish_trial,
+    remove_empty_dataset,
+    write_dataset,
+)
 
 __all__ = [
     "FORMAT",
@@ -141,7 +164,12 @@ __all__ = [
     "TrialNotUsableError",
     "TrialProblem",
     "UnknownPairError",
+    "abandon_trial",
     "append_trial",
+    "begin_dataset",
+    "begin_trial",
+    "finish_trial",
     "load_dataset",
+    "remove_empty_dataset",
     "write_dataset",
 ]

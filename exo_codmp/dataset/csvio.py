@@ -3,6 +3,11 @@
 Parsing is numpy's C reader over all data rows at once; only when it fails does a Python
 scan run, to name the first bad line and column. Empty cells and ``nan`` read as NaN;
 ``inf`` and anything else not a number are errors.
+
+A file that is still being appended to, or whose writer was killed (format 1.1,
+``status = "recording"``), is read with ``complete_rows_only``: only the text up to its last
+newline counts (the rows a streaming writer finished), so a last row cut anywhere, even
+inside a number, is left out instead of being read as a shorter number.
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ from exo_codmp.dataset.errors import (
     NonNumericError,
 )
 
-__all__ = ["CsvTable", "format_csv", "parse_csv_text", "read_csv"]
+__all__ = ["CsvTable", "complete_rows", "csv_header_text", "csv_row_format", "format_csv",
+           "parse_csv_text", "read_csv"]
 
 
 @dataclass(frozen=True)
@@ -33,25 +39,51 @@ class CsvTable:
     header_line: int  # 1-based
     line_numbers: NDArray[np.int64]  # 1-based file line of each row
     comments: tuple[str, ...]
+    #: Bytes after the last newline left out by ``complete_rows_only`` (an incomplete row).
+    ignored_tail_bytes: int = 0
 
     def columns(self) -> dict[str, NDArray[np.float64]]:
         return {name: np.ascontiguousarray(self.data[:, j]) for j, name in enumerate(self.names)}
 
 
-def read_csv(path: Path, display: str | None = None) -> CsvTable:
-    """Read and parse one trial CSV; ``display`` is the name used in error messages."""
+def complete_rows(raw: bytes) -> bytes:
+    """The part of a streamed file its writer finished: up to the last newline, and before
+    any NUL byte (a file system may leave zeros at the end of a file after a power cut)."""
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raw = raw[:nul]
+    return raw[: raw.rfind(b"\n") + 1]
+
+
+def read_csv(path: Path, display: str | None = None, *, complete_rows_only: bool = False
+             ) -> CsvTable:
+    """Read and parse one trial CSV; ``display`` is the name used in error messages.
+
+    ``complete_rows_only``: read only the complete lines of a file whose writer may have
+    stopped mid-row (:func:`complete_rows`); the bytes left out are in
+    :attr:`CsvTable.ignored_tail_bytes`.
+    """
     src = display if display is not None else str(path)
     if not path.exists():
         raise MissingFileError("file not found", source=src)
     if not path.is_file():
         raise MissingFileError("not a regular file", source=src)
     raw = path.read_bytes()
+    ignored = 0
+    if complete_rows_only:
+        kept = complete_rows(raw)
+        ignored = len(raw) - len(kept)
+        raw = kept
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         line = raw[: err.start].count(b"\n") + 1
         raise NonNumericError("not UTF-8 text", source=src, line=line) from err
-    return parse_csv_text(text, src)
+    table = parse_csv_text(text, src)
+    if ignored:
+        table = CsvTable(table.names, table.data, table.header_line, table.line_numbers,
+                         table.comments, ignored)
+    return table
 
 
 def _cell_error(cell: str) -> str | None:
@@ -146,6 +178,23 @@ def _parse_slow(body: list[str], numbers: list[int], names: list[str], source: s
     return out
 
 
+def csv_header_text(names: Sequence[str], comments: Sequence[str] = ()) -> str:
+    """The ``# comment`` lines and the header row of a trial CSV (newline-terminated)."""
+    for name in names:
+        if not isinstance(name, str) or not name or any(ch in name for ch in ",\n\r#"):
+            raise FormatError(f"bad column name {name!r}", key="columns")
+    lines = [f"# {c}".rstrip() for c in (str(c).replace("\n", " ") for c in comments)]
+    lines.append(",".join(names))
+    return "\n".join(lines) + "\n"
+
+
+def csv_row_format(names: Sequence[str], float_format: str = "%.10g",
+                   time_format: str = "%r") -> str:
+    """The printf format of one data row (without its newline): ``time_s`` with
+    ``time_format``, every other column with ``float_format``."""
+    return ",".join(time_format if name == "time_s" else float_format for name in names)
+
+
 def format_csv(
     columns: Mapping[str, ArrayLike],
     *,
@@ -161,11 +210,10 @@ def format_csv(
     names = list(columns)
     if not names:
         raise FormatError("a trial needs at least one column", key="columns")
+    header = csv_header_text(names, comments)
     arrays = []
     n = -1
     for name in names:
-        if not isinstance(name, str) or not name or any(ch in name for ch in ",\n\r#"):
-            raise FormatError(f"bad column name {name!r}", key="columns")
         a = np.asarray(columns[name], dtype=np.float64)
         if a.ndim != 1:
             raise FormatError(f"column must be 1-D, got shape {a.shape}", key=f"columns.{name}")
@@ -174,11 +222,8 @@ def format_csv(
         elif a.size != n:
             raise FormatError(f"column has {a.size} samples, expected {n}", key=f"columns.{name}")
         arrays.append(a)
-    lines = [f"# {c}".rstrip() for c in (str(c).replace("\n", " ") for c in comments)]
-    lines.append(",".join(names))
-    if n > 0:
-        fmts = [time_format if name == "time_s" else float_format for name in names]
-        row_fmt = ",".join(fmts)
-        table = np.stack(arrays, axis=1)
-        lines.extend((row_fmt % tuple(row)) for row in table.tolist())
-    return "\n".join(lines) + "\n"
+    if n <= 0:
+        return header
+    row_fmt = csv_row_format(names, float_format, time_format) + "\n"
+    table = np.stack(arrays, axis=1)
+    return header + "".join(row_fmt % tuple(row) for row in table.tolist())

@@ -17,7 +17,11 @@ __all__ = [
     "FORMAT",
     "MAX_INTERPOLATED_NAN_RUN",
     "ROLES",
+    "STATUS_COMPLETE",
+    "STATUS_RECORDING",
     "VERSION",
+    "VERSIONS",
+    "VERSION_RECORDING",
     "NewTrial",
     "Participant",
     "ProcessedTrial",
@@ -28,6 +32,15 @@ __all__ = [
 
 FORMAT = "exo-codmp/three-legged"
 VERSION = 1
+#: Version 1.1 adds the recording keys of a ``[[trials]]`` entry (``status``, ``samples``,
+#: ``duration_s``, ``stop_reason``); a file without them is written as version 1.
+VERSION_RECORDING = 1.1
+VERSIONS = (VERSION, VERSION_RECORDING)
+#: ``status`` of a trial whose recording is still being written, or was cut short (a crash).
+STATUS_RECORDING = "recording"
+#: ``status`` of a trial whose recording ended with a clean stop.
+STATUS_COMPLETE = "complete"
+RECORDING_KEYS = ("status", "samples", "duration_s", "stop_reason")
 ROLES = ("P1", "P2")
 LEGS = ("L", "R")
 #: NaN runs of at most this many samples are interpolated with a warning; longer runs are
@@ -127,6 +140,11 @@ class TrialEntry:
         alpha_0 of Eq. 1 [deg]; required when the CSV has ``force_n`` and ``yaw_deg``.
     notes:
         Optional free text.
+    status, samples, duration_s, stop_reason:
+        Format version 1.1, written by the recorders: ``status`` is ``"recording"`` from
+        the moment the trial's CSV is created until a clean stop sets it to ``"complete"``
+        with the number of data rows written, the recording's duration and why it stopped.
+        A trial still ``"recording"`` when read was cut short (or is being recorded).
     """
 
     pair: int
@@ -134,6 +152,10 @@ class TrialEntry:
     file: str
     yaw0_deg: float | None = None
     notes: str | None = None
+    status: str | None = None
+    samples: int | None = None
+    duration_s: float | None = None
+    stop_reason: str | None = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -153,9 +175,35 @@ class TrialEntry:
                         prefix + "yaw0_deg", source)
         if self.notes is not None and not isinstance(self.notes, str):
             raise _fail(f"notes must be a string, got {self.notes!r}", prefix + "notes", source)
+        if self.status is not None and self.status not in (STATUS_RECORDING, STATUS_COMPLETE):
+            raise _fail(f"status must be {STATUS_RECORDING!r} or {STATUS_COMPLETE!r}, got "
+                        f"{self.status!r}", prefix + "status", source)
+        if self.samples is not None and (not _is_int(self.samples) or self.samples < 0):
+            raise _fail(f"samples must be an integer >= 0, got {self.samples!r}",
+                        prefix + "samples", source)
+        if self.duration_s is not None and (not _is_num(self.duration_s)
+                                            or self.duration_s < 0):
+            raise _fail(f"duration_s must be a finite number >= 0, got {self.duration_s!r}",
+                        prefix + "duration_s", source)
+        if self.stop_reason is not None and not isinstance(self.stop_reason, str):
+            raise _fail(f"stop_reason must be a string, got {self.stop_reason!r}",
+                        prefix + "stop_reason", source)
+        for k in ("samples", "duration_s", "stop_reason"):
+            if getattr(self, k) is not None and self.status is None:
+                raise _fail(f"{k} needs status = {STATUS_COMPLETE!r}", prefix + k, source)
+
+    @property
+    def cut_short(self) -> bool:
+        """The recording never finished: ``status = "recording"`` (a crash, or still running)."""
+        return self.status == STATUS_RECORDING
+
+    @property
+    def uses_recording_keys(self) -> bool:
+        """Whether the entry needs format version 1.1."""
+        return any(getattr(self, k) is not None for k in RECORDING_KEYS)
 
     def to_toml(self) -> dict[str, Any]:
-        keys = ("pair", "trial", "file", "yaw0_deg", "notes")
+        keys = ("pair", "trial", "file", "yaw0_deg", "notes", *RECORDING_KEYS)
         return {k: getattr(self, k) for k in keys if getattr(self, k) is not None}
 
 
@@ -198,6 +246,10 @@ class RawTrial:
     force_kind: str | None
     events_kind: dict[str, str]
     events_columns: dict[str, str] = field(default_factory=dict)
+    #: The entry says ``status = "recording"``: the rows complete on disk were read and an
+    #: incomplete last line (``ignored_tail_bytes`` bytes) was left out.
+    cut_short: bool = False
+    ignored_tail_bytes: int = 0
 
     @property
     def t_s(self) -> FloatArray:

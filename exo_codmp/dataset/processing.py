@@ -41,11 +41,20 @@ from exo_codmp.signals import (
     segment_cycles,
 )
 
-__all__ = ["FORCE_CUTOFF_HZ", "FORCE_FILTER_ORDER", "process_raw"]
+__all__ = ["FORCE_CUTOFF_HZ", "FORCE_FILTER_ORDER", "cut_short_message", "process_raw"]
 
 FORCE_CUTOFF_HZ = 10.0
 FORCE_FILTER_ORDER = 2
 FloatArray = NDArray[np.float64]
+
+
+def cut_short_message(raw: RawTrial, file: str) -> str:
+    """The warning for a trial whose recording never finished (``status = "recording"``)."""
+    tail = (f"; an incomplete last row ({raw.ignored_tail_bytes} bytes) ignored"
+            if raw.ignored_tail_bytes else "")
+    return (f"pair {raw.pair} trial {raw.trial} ({file}) was cut short: its recording did not "
+            f"finish (status = \"recording\"); using the {raw.t_s.size} complete rows, "
+            f"t = {raw.t_s[0]:.3f}-{raw.t_s[-1]:.3f} s{tail}")
 
 
 def process_raw(
@@ -61,6 +70,8 @@ def process_raw(
     t = raw.t_s
     warnings: list[str] = []
     problems: list[TrialProblem] = []
+    if raw.cut_short:
+        warnings.append(cut_short_message(raw, file))
 
     def clean(name: str) -> FloatArray:
         x = raw.columns[name]

@@ -25,8 +25,11 @@ from exo_codmp.dataset.errors import (
 )
 from exo_codmp.dataset.model import (
     FORMAT,
+    RECORDING_KEYS,
     ROLES,
     VERSION,
+    VERSION_RECORDING,
+    VERSIONS,
     Participant,
     RawTrial,
     TrialEntry,
@@ -49,7 +52,7 @@ SMART_SHOE = ("heel", "mtp1", "mtp4", "toe")
 TOP_KEYS = {"format", "version", "name", "description", "participants", "trials", "metadata"}
 PARTICIPANT_KEYS = {"id", "pair", "role", "tied_leg", "sex", "age", "height_cm", "mass_kg",
                     "dominant_leg", "notes"}
-TRIAL_KEYS = {"pair", "trial", "file", "yaw0_deg", "notes"}
+TRIAL_KEYS = {"pair", "trial", "file", "yaw0_deg", "notes", *RECORDING_KEYS}
 
 
 # --------------------------------------------------------------------------- TOML
@@ -128,9 +131,9 @@ def validate_document(
     ver = doc.get("version")
     if ver is None:
         raise top_err(FormatError, f"missing key (expected version = {VERSION})", "version")
-    if isinstance(ver, bool) or ver != VERSION or not isinstance(ver, int):
+    if isinstance(ver, bool) or not any(ver == v and type(ver) is type(v) for v in VERSIONS):
         raise top_err(FormatError, f"unknown format version {ver!r} (this reader knows "
-                      f"version {VERSION})", "version")
+                      f"versions {' and '.join(str(v) for v in VERSIONS)})", "version")
     for k in doc:
         if k not in TOP_KEYS:
             raise top_err(FormatError, f"unknown key (known: {', '.join(sorted(TOP_KEYS))})", k)
@@ -208,6 +211,11 @@ def validate_document(
                                       source=source, key=pre + "file",
                                       line=_toml_line(text, "trials", i, "file"))
         files[norm] = i
+        if tr.uses_recording_keys and ver != VERSION_RECORDING:
+            k = next(k for k in RECORDING_KEYS if getattr(tr, k) is not None)
+            raise FormatError(f"{k} needs version = {VERSION_RECORDING} (the file says "
+                              f"version {ver})", source=source, key=pre + k,
+                              line=_toml_line(text, "trials", i, k))
         trials.append(tr)
     return name, tuple(parts), tuple(trials)
 
@@ -374,7 +382,7 @@ class Dataset:
         entry = self.trial_entry(pair, trial)
         path = self.trial_path(entry)
         src = self._display(entry.file)
-        table = read_csv(path, src)
+        table = read_csv(path, src, complete_rows_only=entry.cut_short)
         i = self.trials.index(entry) + 1
         force_kind, events_kind, events_col = validate_columns(
             table, src, yaw0_deg=entry.yaw0_deg, yaw0_key=f"trials[{i}].yaw0_deg",
@@ -383,7 +391,8 @@ class Dataset:
                         columns=table.columns(), header_line=table.header_line,
                         line_numbers=table.line_numbers, comments=table.comments,
                         force_kind=force_kind, events_kind=events_kind,
-                        events_columns=events_col)
+                        events_columns=events_col, cut_short=entry.cut_short,
+                        ignored_tail_bytes=table.ignored_tail_bytes)
 
     def process_trial(self, pair: int, trial: int, fs_hz: float | None = None, *,
                       heel_strike: HeelStrikeConfig | None = None) -> ProcessedTrial:

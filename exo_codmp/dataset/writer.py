@@ -1,33 +1,59 @@
-"""Writing datasets: a whole folder atomically, or one more trial into an existing one.
+"""Writing datasets: a whole folder atomically, one more trial into an existing one, or a
+trial streamed as it is recorded.
 
 Everything written is first checked by the reader's own validation, so a dataset written
 here always loads. Files are written beside their destination and renamed into place
 (:mod:`exo_codmp._atomic`): an existing dataset is never left half-written.
+
+A streamed trial (format 1.1): :func:`begin_trial` creates the trial's CSV with its header
+only (never over an existing file) and then adds its ``[[trials]]`` entry with
+``status = "recording"``; the recorder appends complete rows to the CSV as it goes;
+:func:`finish_trial` marks the entry ``"complete"`` with the rows written, the duration and
+the stop reason. Killed at any moment, the dataset still loads and the reader reads the
+rows the CSV holds (``docs/dataset-format.md``, "Recording").
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from exo_codmp._atomic import atomic_dir, atomic_write_text
-from exo_codmp.dataset.csvio import format_csv
-from exo_codmp.dataset.errors import DuplicateTrialError, FormatError, MissingFileError
-from exo_codmp.dataset.model import FORMAT, VERSION, NewTrial, Participant, TrialEntry
+from exo_codmp.dataset.csvio import CsvTable, csv_header_text, format_csv
+from exo_codmp.dataset.errors import (
+    DuplicateTrialError,
+    FormatError,
+    MissingFileError,
+    UnknownPairError,
+)
+from exo_codmp.dataset.model import (
+    FORMAT,
+    STATUS_COMPLETE,
+    STATUS_RECORDING,
+    VERSION,
+    VERSION_RECORDING,
+    NewTrial,
+    Participant,
+    TrialEntry,
+)
 from exo_codmp.dataset.reader import (
     TOML_NAME,
     load_dataset,
     parse_trial_text,
     read_toml,
     resolve_inside,
+    validate_columns,
     validate_document,
 )
 
-__all__ = ["append_trial", "write_dataset"]
+__all__ = ["abandon_trial", "append_trial", "begin_dataset", "begin_trial", "finish_trial",
+           "remove_empty_dataset", "write_dataset"]
 
 
 def _participant(p: Participant | Mapping[str, Any], i: int) -> Participant:
@@ -193,3 +219,163 @@ def append_trial(
     atomic_write_text(target, text)
     atomic_write_text(ds.toml_path, toml_text)
     return entry
+
+
+def begin_dataset(
+    path: str | Path,
+    *,
+    name: str,
+    participants: Sequence[Participant | Mapping[str, Any]],
+) -> Path:
+    """Write the ``dataset.toml`` of a new dataset with no trials yet into the folder
+    ``path`` (created if missing); an existing ``dataset.toml`` is never replaced."""
+    parts = [_participant(p, i) for i, p in enumerate(participants, start=1)]
+    doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "name": name,
+                           "participants": [p.to_toml() for p in parts], "trials": []}
+    root = Path(path)
+    validate_document(doc, str(root / TOML_NAME))
+    root.mkdir(parents=True, exist_ok=True)
+    toml_path = root / TOML_NAME
+    if toml_path.exists() or toml_path.is_symlink():
+        raise DuplicateTrialError("exists already; a new dataset is not written over it",
+                                  source=str(toml_path))
+    atomic_write_text(toml_path, dumps_document(doc))
+    return root
+
+
+def _check_stream_columns(names: Sequence[str], source: str, yaw0_deg: float | None) -> None:
+    """The reader's column checks on a header alone (two rows of zeros stand for the data)."""
+    data = np.zeros((2, len(names)))
+    if "time_s" in names:
+        data[1, list(names).index("time_s")] = 1.0
+    table = CsvTable(list(names), data, 1, np.array([2, 3], dtype=np.int64), ())
+    validate_columns(table, source, yaw0_deg=yaw0_deg)
+
+
+def begin_trial(
+    dataset_path: str | Path,
+    *,
+    pair: int,
+    trial: int,
+    columns: Sequence[str],
+    file: str | None = None,
+    yaw0_deg: float | None = None,
+    notes: str | None = None,
+    comments: Sequence[str] = (),
+) -> tuple[TrialEntry, Path]:
+    """Start a streamed trial; return its entry and the path of its CSV.
+
+    The CSV is created with its comments and header row only (flushed to disk; an existing
+    file of that name is never overwritten), then ``dataset.toml`` is rewritten atomically
+    with the trial's entry, ``status = "recording"`` (format version 1.1). Rows are then
+    appended to the CSV by the caller (complete lines only, see
+    :class:`exo_codmp.runtime.stream.TrialStream`) and :func:`finish_trial` completes the
+    entry. The pair must exist and ``(pair, trial)`` must be new.
+    """
+    ds = load_dataset(dataset_path)
+    i = len(ds.trials) + 1
+    if pair not in ds.pairs:
+        raise UnknownPairError(f"unknown pair {pair}", source=str(ds.toml_path),
+                               key="participants")
+    entry = TrialEntry(pair=pair, trial=trial,
+                       file=file if file is not None else f"pair{pair}_trial{trial}.csv",
+                       yaw0_deg=yaw0_deg, notes=notes, status=STATUS_RECORDING)
+    toml_display = str(Path(dataset_path) / TOML_NAME)
+    doc, _ = read_toml(ds.toml_path, toml_display)
+    doc.setdefault("trials", [])
+    doc["trials"].append(entry.to_toml())
+    doc["version"] = VERSION_RECORDING
+    validate_document(doc, toml_display)  # duplicates, unknown pair, file outside...
+    target = resolve_inside(ds.root, entry.file, toml_display, f"trials[{i}].file")
+    _check_stream_columns(columns, str(Path(dataset_path) / entry.file), yaw0_deg)
+    header = csv_header_text(columns, comments).encode("utf-8")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        raise DuplicateTrialError("exists already and is not overwritten (choose another "
+                                  "--trial, or move the file away)",
+                                  source=str(Path(dataset_path) / entry.file)) from None
+    try:
+        os.write(fd, header)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    atomic_write_text(ds.toml_path, dumps_document(doc))
+    return entry, target
+
+
+def finish_trial(
+    dataset_path: str | Path,
+    *,
+    pair: int,
+    trial: int,
+    samples: int,
+    duration_s: float,
+    stop_reason: str,
+    columns: Mapping[str, Any] | None = None,
+    comments: Sequence[str] = (),
+    float_format: str = "%.10g",
+) -> TrialEntry:
+    """Complete a streamed trial's entry: ``status = "complete"``, ``samples`` (data rows in
+    the CSV), ``duration_s`` and ``stop_reason``; ``dataset.toml`` is rewritten atomically.
+
+    ``columns``, if given, replace the trial's CSV (atomically, checked by the reader first):
+    for a recorder that leaves out, at the end, channels that never carried a value.
+    """
+    ds = load_dataset(dataset_path)
+    toml_display = str(Path(dataset_path) / TOML_NAME)
+    doc, _ = read_toml(ds.toml_path, toml_display)
+    old = ds.trial_entry(pair, trial)
+    i = ds.trials.index(old) + 1
+    if not old.cut_short:
+        raise FormatError(f"trial {trial} of pair {pair} is not being recorded (status "
+                          f"{old.status!r})", source=toml_display, key=f"trials[{i}].status")
+    entry = TrialEntry(pair=old.pair, trial=old.trial, file=old.file, yaw0_deg=old.yaw0_deg,
+                       notes=old.notes, status=STATUS_COMPLETE, samples=int(samples),
+                       duration_s=round(float(duration_s), 6), stop_reason=stop_reason)
+    doc["trials"][i - 1] = entry.to_toml()
+    validate_document(doc, toml_display)
+    if columns is not None:
+        text = format_csv(columns, comments=comments, float_format=float_format)
+        parse_trial_text(text, str(Path(dataset_path) / entry.file), entry.yaw0_deg)
+        atomic_write_text(ds.trial_path(old), text)
+    atomic_write_text(ds.toml_path, dumps_document(doc))
+    return entry
+
+
+def abandon_trial(dataset_path: str | Path, *, pair: int, trial: int) -> None:
+    """Undo :func:`begin_trial` for a recording that got no sample: remove the trial's
+    entry (``dataset.toml`` rewritten atomically) and then its CSV, which must still hold
+    nothing but its header (anything more is kept and refused)."""
+    ds = load_dataset(dataset_path)
+    entry = ds.trial_entry(pair, trial)
+    i = ds.trials.index(entry) + 1
+    toml_display = str(Path(dataset_path) / TOML_NAME)
+    if not entry.cut_short:
+        raise FormatError(f"trial {trial} of pair {pair} is not being recorded",
+                          source=toml_display, key=f"trials[{i}].status")
+    path = ds.trial_path(entry)
+    lines = [ln for ln in path.read_text(encoding="utf-8").splitlines()
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if len(lines) > 1:
+        raise FormatError("holds data rows: not removed", source=str(path))
+    doc, _ = read_toml(ds.toml_path, toml_display)
+    del doc["trials"][i - 1]
+    validate_document(doc, toml_display)
+    atomic_write_text(ds.toml_path, dumps_document(doc))
+    path.unlink()
+
+
+def remove_empty_dataset(dataset_path: str | Path, *, remove_folder: bool = False) -> None:
+    """Remove the ``dataset.toml`` of a dataset with no trials (one :func:`begin_dataset`
+    wrote and nothing used), and the folder too if ``remove_folder`` and it is then empty."""
+    ds = load_dataset(dataset_path)
+    if ds.trials:
+        raise FormatError("has trials: not removed", source=str(ds.toml_path), key="trials")
+    ds.toml_path.unlink()
+    if remove_folder:
+        try:
+            Path(dataset_path).rmdir()
+        except OSError:
+            pass  # not empty: whatever else is there stays

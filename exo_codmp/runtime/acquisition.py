@@ -9,7 +9,10 @@ and hold; NaN while a sensor is silent for longer than ``stale_s``, flags a faul
 ``time_s, knee_p1_deg, knee_p2_deg, force_n, yaw_deg`` and the smart-shoe channels
 ``heel_pK_n, mtp1_pK_n, mtp4_pK_n, toe_pK_n`` (the dataset reader does the post-processing:
 Eq. 1 projection, 10 Hz filter, heel strikes, cycles). ``time_s`` starts at 0 at the first
-frame received.
+frame received. A sample counts (:attr:`RigRecorder.samples`) once a frame has arrived at or
+after it: the samples taken while the rig has gone silent (until ``stop_after_silence_s``
+ends the recording) are not part of the trial. ``exo-codmp record`` streams the samples to
+the trial's CSV as they are taken (:mod:`exo_codmp.runtime.stream`).
 
 Configuration (``rig.toml``)::
 
@@ -138,7 +141,24 @@ class RigRecorder:
         self._row = self.recorder.row_buffer()
         self.t_first_s = math.nan
         self.t_last_frame_s = math.nan
+        #: Rows of the recorder up to and including the sample at the last frame's arrival:
+        #: the samples of the trial (rows after it are the rig's silence).
         self.samples = 0
+
+    def stream_columns(self) -> tuple[str, ...]:
+        """The columns of the configured sensors, in :data:`RIG_COLUMNS` order (what a
+        streamed trial's CSV holds; the force needs both the load cell and the yaw)."""
+        names = ["time_s", "knee_p1_deg", "knee_p2_deg"]
+        if self.load is not None and self.yaw is not None:
+            names += ["force_n", "yaw_deg"]
+        for k in range(len(self.shoes)):
+            names += [f"{c}_p{k + 1}_n" for c in _SHOE]
+        return tuple(names)
+
+    @property
+    def duration_s(self) -> float:
+        """Time of the last frame since the first (0 before the first)."""
+        return 0.0 if math.isnan(self.t_first_s) else self.t_last_frame_s - self.t_first_s
 
     @property
     def drivers(self) -> list[Any]:
@@ -163,7 +183,8 @@ class RigRecorder:
         """Poll the bus and append one sample (once the first frame has arrived)."""
         before = self.frames()
         self.node.poll(t_s)
-        if self.frames() > before:
+        fresh = self.frames() > before
+        if fresh:
             self.t_last_frame_s = t_s
             if math.isnan(self.t_first_s):
                 # time 0 = the first frame's arrival (the time base of the recording)
@@ -183,7 +204,8 @@ class RigRecorder:
                 r[i] = self._value(drv, f"{c}_n", t_s, ("sensor_fault",))
                 i += 1
         self.recorder.append(r)
-        self.samples += 1
+        if fresh:
+            self.samples = self.recorder.rows
 
     def silent_for(self, t_s: float) -> float:
         """Seconds since the last frame (inf before the first)."""
@@ -192,11 +214,9 @@ class RigRecorder:
     def columns(self) -> dict[str, np.ndarray]:
         """The recorded columns, without channels that never carried a value, trimmed to the
         last frame received."""
-        cols = self.recorder.column_dict()
-        t = cols["time_s"]
-        if not math.isnan(self.t_last_frame_s) and t.size:
-            keep = t <= self.t_last_frame_s - self.t_first_s + 1e-9
-            cols = {k: v[keep] for k, v in cols.items()}
+        a = self.recorder.rows_between(0, self.samples)
+        cols = {c: a[:, i].copy() for i, c in enumerate(self.recorder.columns)
+                if c in self.stream_columns()}
         out = {}
         for k, v in cols.items():
             if k in ("time_s", "knee_p1_deg", "knee_p2_deg") or np.isfinite(v).any():

@@ -94,6 +94,22 @@ class SessionRecorder:
         self._n_in_block = n + 1
         self.rows += 1
 
+    def rows_between(self, start: int, stop: int) -> np.ndarray:
+        """Rows ``start:stop`` (``0 <= start <= stop <= rows``), shape ``(stop - start,
+        n_columns)``; a copy when they span two blocks, else a view of the block (rows
+        already appended are never written again, so a view stays valid)."""
+        if not 0 <= start <= stop <= self.rows:
+            raise IndexError(f"rows {start}:{stop} outside 0:{self.rows}")
+        br = self.block_rows
+        b0 = start // br
+        b1 = (stop - 1) // br if stop > start else b0
+        if b0 == b1:
+            return self._blocks[b0][start - b0 * br: stop - b0 * br]
+        parts = [self._blocks[b0][start - b0 * br:]]
+        parts.extend(self._blocks[b] for b in range(b0 + 1, b1))
+        parts.append(self._blocks[b1][: stop - b1 * br])
+        return np.concatenate(parts, axis=0)
+
     def array(self) -> np.ndarray:
         """All recorded rows, shape ``(rows, n_columns)`` (a copy)."""
         full = self._blocks[:-1]
