@@ -72,19 +72,24 @@ class _SyncWriter(threading.Thread):
     def run(self) -> None:
         while True:
             data = self.queue.get()
-            if data is None:
-                return
-            if self.error is not None:
-                continue  # keep draining so the loop never blocks; reported at close
             try:
-                view = memoryview(data)
-                while view:
-                    n = os.write(self.fd, view)
-                    view = view[n:]
-                os.fsync(self.fd)
-                self.bytes_written += len(data)
-            except OSError as err:
-                self.error = err
+                if data is None:
+                    return
+                if self.error is None:  # after an error: drain, so the loop never blocks
+                    self._write(data)
+            finally:
+                self.queue.task_done()
+
+    def _write(self, data: bytes) -> None:
+        try:
+            view = memoryview(data)
+            while view:
+                n = os.write(self.fd, view)
+                view = view[n:]
+            os.fsync(self.fd)
+            self.bytes_written += len(data)
+        except OSError as err:
+            self.error = err
 
 
 class TrialStream:
@@ -152,6 +157,11 @@ class TrialStream:
     def rows_written(self) -> int:
         """Rows handed to the writer (after :meth:`close`: the data rows in the file)."""
         return self._handed
+
+    def wait_written(self) -> None:
+        """Block until every chunk handed over so far is written and fsync'd (for tests and
+        tools; the loop never calls it)."""
+        self._writer.queue.join()
 
     def _limit(self) -> int:
         return self.recorder.rows if self._ready is None else min(self._ready(),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import json
 import subprocess
 import sys
 import textwrap
@@ -12,7 +14,7 @@ import numpy as np
 import pytest
 
 from exo_codmp.cli import main
-from exo_codmp.cli.record import record_trial
+from exo_codmp.cli.record import _Progress, record_trial
 from exo_codmp.dataset import load_dataset, write_dataset
 from exo_codmp.hw import CanNode
 from exo_codmp.runtime.acquisition import RigConfig, RigRecorder, load_rig_config
@@ -57,8 +59,15 @@ def test_lockstep_recording_matches_the_streamed_trial(source: Path, tmp_path: P
         reason = record_trial(rec, clock=LockstepClock(step, max_dt_s=1e-3), duration_s=None,
                               timeout_s=1.0, handle_signals=False)
     assert reason == "rig silent"
-    target = _empty_target(source, tmp_path / "rec")
+    # samples count what the trial holds: up to the last frame, not the silence after it
     cols = rec.columns()
+    assert rec.samples == cols["time_s"].size < rec.recorder.rows
+    assert cols["time_s"][-1] == pytest.approx(rec.duration_s)
+    progress = io.StringIO()
+    _Progress(progress).final(rec)
+    assert "inf" not in progress.getvalue()
+    assert f"recording: {rec.duration_s:7.2f} s  {rec.samples} samples" in progress.getvalue()
+    target = _empty_target(source, tmp_path / "rec")
     append_recorded_trial(target, cols, pair=1, trial=1, yaw0_deg=raw.yaw0_deg,
                           session={"samples": rec.samples})
     back = load_dataset(target).read_trial(1, 1)
@@ -117,6 +126,11 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
     if not ok:
         pytest.skip(f"no private network namespace: {why}")
     target = _empty_target(source, tmp_path / "rec")
+    # an earlier trial: record appends trial 1 and never rewrites trial 2's file
+    earlier = load_dataset(source).read_trial(1, 1)
+    append_recorded_trial(target, earlier.columns, pair=1, trial=2, yaw0_deg=earlier.yaw0_deg)
+    t2 = target / "pair1_trial2.csv"
+    st2, bytes2 = t2.stat(), t2.read_bytes()
     cfg = tmp_path / "rig.toml"
     cfg.write_text(textwrap.dedent("""
         sample_rate_hz = 500.0
@@ -140,6 +154,15 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
                                             "EXO_CODMP_PRIVATE_NETNS": "1"}, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "recording:" in proc.stderr  # the live progress line
+    assert "inf" not in proc.stderr
+    st2b = t2.stat()
+    assert t2.read_bytes() == bytes2 and (st2b.st_ino, st2b.st_mtime_ns) == (
+        st2.st_ino, st2.st_mtime_ns)
+    entry = load_dataset(target).trial_entry(1, 1)
+    rows = load_dataset(target).read_trial(1, 1).t_s.size
+    meta = json.loads((target / "pair1_trial1.session.json").read_text())
+    assert entry.status == "complete" and entry.samples == meta["samples"] == rows
+    assert f"({rows} samples, " in proc.stderr
     raw = load_dataset(source).read_trial(1, 1)
     back = load_dataset(target).read_trial(1, 1)
     t = back.columns["time_s"]
