@@ -7,8 +7,9 @@ seconds after the first frame, until the rig has been silent for ``stop_after_si
 until SIGINT/SIGTERM, into a new trial of ``DATASET`` (created with the config's
 ``[[participants]]`` if it does not exist). The trial is streamed: its CSV and its
 ``[[trials]]`` entry (``status = "recording"``) are written before the first sample, the
-samples are appended as they are taken (from the loop's idle time, fsync'd every 0.25 s: a
-crash loses at most about the last half second), and a clean stop completes the entry
+samples are appended as they are taken (from the loop's idle time, every 0.25 s, fsync'd
+every second: a crash loses at most about the last half second), and a clean stop completes
+the entry
 (``status = "complete"``, samples, duration, stop reason). Earlier trials' files are never
 touched. Then it prints what the dataset reader finds in the trial (heel strikes and cycles
 per participant). A progress line is kept up to date on stderr.
@@ -83,18 +84,26 @@ def record_trial(
     timeout_s: float,
     progress: Any = None,
     handle_signals: bool = True,
-    idle: Any = None,
+    stream: Any = None,
 ) -> str:
-    """Run the acquisition loop until done; return why it stopped. ``idle`` (e.g.
-    :meth:`exo_codmp.runtime.stream.TrialStream.pump`) runs while the loop waits."""
+    """Run the acquisition loop until done; return why it stopped. ``stream`` (a
+    :class:`exo_codmp.runtime.stream.TrialStream`) is pumped while the loop waits, and
+    caught up from the tick if the loop has no idle time left."""
     from exo_codmp.runtime.loop import FixedRateLoop
+    from exo_codmp.runtime.stream import CATCH_UP_EVERY
 
     cfg = rec.config
     loop: FixedRateLoop
     t_start = clock.now()
 
+    ticks = 0
+
     def tick(t_s: float, dt_s: float) -> None:
+        nonlocal ticks
         rec.tick(t_s, dt_s)
+        ticks += 1
+        if stream is not None and ticks % CATCH_UP_EVERY == 0:
+            stream.catch_up(t_s)
         if progress is not None:
             progress(t_s, rec)
         if math.isnan(rec.t_first_s):
@@ -107,7 +116,8 @@ def record_trial(
             loop.request_stop("rig silent")
 
     loop = FixedRateLoop(tick, rate_hz=cfg.sample_rate_hz, clock=clock,
-                         handle_signals=handle_signals, idle=idle)
+                         handle_signals=handle_signals,
+                         idle=stream.pump if stream is not None else None)
     res = loop.run()
     return res.stop_reason
 
@@ -168,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
             raise
         stream = TrialStream(rec.recorder, csv_path, columns, ready=lambda: rec.samples)
         reason = record_trial(rec, clock=MonotonicClock(), duration_s=args.duration,
-                              timeout_s=args.timeout, progress=progress, idle=stream.pump)
+                              timeout_s=args.timeout, progress=progress, stream=stream)
         progress.final(rec)
     finally:
         progress.done()

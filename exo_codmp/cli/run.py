@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.runtime.config import load_runtime_config
     from exo_codmp.runtime.controller import ExoController, RecoveryConfig
     from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.stream import begin_session
+    from exo_codmp.runtime.stream import CATCH_UP_EVERY, begin_session
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
@@ -132,8 +132,12 @@ def run(args: argparse.Namespace) -> int:
     loop: FixedRateLoop
     status_every = max(1, round(1.0 / period))
 
+    catch_up = session.stream.catch_up if session is not None else None
+
     def tick(t_s: float, dt_s: float) -> None:
         ctl.tick(t_s, dt_s)
+        if catch_up is not None and ctl.counters.ticks % CATCH_UP_EVERY == 0:
+            catch_up(t_s)  # only works when the loop left no idle time to write the rows
         if reset_requested.is_set():
             reset_requested.clear()
             if ctl.safe.reset(t_s):

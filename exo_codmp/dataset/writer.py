@@ -302,7 +302,24 @@ def begin_trial(
     finally:
         os.close(fd)
     atomic_write_text(ds.toml_path, dumps_document(doc))
+    # the new names (the CSV, the renamed dataset.toml) survive a power cut only once their
+    # folders are on disk too
+    for folder in {target.parent, ds.root}:
+        _fsync_dir(folder)
     return entry, target
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # pragma: no cover - e.g. a platform without directory descriptors
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - some file systems refuse fsync on a folder
+        pass
+    finally:
+        os.close(fd)
 
 
 def finish_trial(

@@ -8,19 +8,29 @@ call into CSV lines and appends them to a trial file that
 - :meth:`TrialStream.pump` formats at most ``rows_per_call`` rows (about 17 µs per row of 18
   columns on the development machine). It is meant to be the loop's ``idle`` function
   (:class:`~exo_codmp.runtime.loop.FixedRateLoop`): it runs while the loop waits for the next
-  release, never inside the tick. Every ``handoff_s`` of loop time it hands the lines
-  formatted so far to a writer thread.
-- The writer thread (:class:`_SyncWriter`) appends each chunk with ``os.write`` and then
-  ``os.fsync`` (both release the GIL), so the loop never waits for the disk. Its queue is
-  bounded (``queue_chunks``): when the disk falls behind, the lines stay in the stream's
-  buffer and go with the next hand-off instead of blocking the loop.
+  release, never inside the tick. Every ``write_s`` of loop time it appends the lines
+  formatted so far with one ``os.write`` (into the page cache: from then on a SIGKILL of the
+  process loses none of them; about 10-30 µs for a quarter second of rows).
+- Every ``fsync_s`` it asks a helper thread (:class:`_Syncer`) to ``fsync`` the file (the
+  disk may take milliseconds: never on the loop's thread), so a power cut loses at most
+  about ``fsync_s`` + ``write_s``. The thread is woken rarely on purpose: it is not
+  real-time, and each time it takes the GIL the loop's thread may have to wait for it
+  (measured in ``benchmarks/record_stream.py``).
+- A loop so late that it has no idle time left calls :meth:`TrialStream.catch_up` from its
+  tick every few dozen ticks (after the control work): it does nothing unless the rows not
+  yet written span more than 0.5 s, and then writes them all. On time it never works.
 - :meth:`TrialStream.close` formats what is left (after the loop and its stop sequence),
   writes it, fsyncs and reports the number of rows on disk.
+
+A write error (a full disk, a removed USB stick) stops the writing, never the loop: rows
+keep being recorded in memory and :meth:`TrialStream.close` raises
+:class:`StreamWriteError` naming the file (the trial stays ``"recording"``, its rows so far
+readable).
 
 The file only ever grows by whole lines, and only rows the caller declared ``ready`` are
 written (the rig recorder holds back the rows after the rig's last frame), so a reader that
 keeps the text up to the last newline (``exo_codmp.dataset.csvio.complete_rows``) reads
-exactly the rows finished before a SIGKILL: at most ``handoff_s`` plus the formatting lag
+exactly the rows finished before a SIGKILL: at most ``write_s`` plus the formatting lag
 are lost (measured in ``tests/runtime/test_runtime_stream_kill.py``).
 
 :func:`begin_session` / :class:`SessionStream` do the same for a controller session
@@ -32,7 +42,6 @@ from __future__ import annotations
 
 import math
 import os
-import queue
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -43,53 +52,51 @@ from exo_codmp.dataset.csvio import csv_row_format
 from exo_codmp.errors import ExoCodmpError
 from exo_codmp.runtime.recorder import SessionRecorder, session_json_text
 
-__all__ = ["SessionStream", "StreamWriteError", "TrialStream", "begin_session"]
+__all__ = ["CATCH_UP_EVERY", "SessionStream", "StreamWriteError", "TrialStream",
+           "begin_session"]
+
+#: Ticks between a loop's calls of :meth:`TrialStream.catch_up` (``record``, ``run``).
+CATCH_UP_EVERY = 50
 
 
 class StreamWriteError(ExoCodmpError):
     """The disk refused the recording (full, read-only, removed...): ``str`` is one line."""
 
 
-class _SyncWriter(threading.Thread):
-    """Append byte chunks to a file descriptor and fsync after each, off the loop's thread."""
+class _Syncer(threading.Thread):
+    """fsync a file descriptor when asked (at most once per request), off the loop's thread.
 
-    def __init__(self, fd: int, source: str, queue_chunks: int) -> None:
-        super().__init__(name=f"exo-codmp stream {source}", daemon=True)
+    The loop's thread only sets an event; this thread needs the GIL twice per fsync, so it
+    is asked rarely (every ``fsync_s``): each time it takes the GIL while the loop's thread
+    waits for it, that is a chance for the loop to be held up (the thread is not real-time).
+    """
+
+    def __init__(self, fd: int, source: str) -> None:
+        super().__init__(name=f"exo-codmp fsync {source}", daemon=True)
         self.fd = fd
-        self.source = source
-        self.queue: queue.Queue[bytes | None] = queue.Queue(maxsize=queue_chunks)
+        self.wanted = threading.Event()
+        self.stopping = False
         self.error: OSError | None = None
-        self.bytes_written = 0
-
-    def offer(self, data: bytes) -> bool:
-        """Queue ``data`` without waiting; False if the queue is full (try again later)."""
-        try:
-            self.queue.put_nowait(data)
-        except queue.Full:
-            return False
-        return True
+        self.syncs = 0
 
     def run(self) -> None:
         while True:
-            data = self.queue.get()
-            try:
-                if data is None:
-                    return
-                if self.error is None:  # after an error: drain, so the loop never blocks
-                    self._write(data)
-            finally:
-                self.queue.task_done()
+            self.wanted.wait()
+            self.wanted.clear()
+            if self.error is None:
+                try:
+                    os.fsync(self.fd)
+                    self.syncs += 1
+                except OSError as err:
+                    self.error = err
+            if self.stopping:
+                return
 
-    def _write(self, data: bytes) -> None:
-        try:
-            view = memoryview(data)
-            while view:
-                n = os.write(self.fd, view)
-                view = view[n:]
-            os.fsync(self.fd)
-            self.bytes_written += len(data)
-        except OSError as err:
-            self.error = err
+    def stop(self) -> None:
+        """End the thread (waits for an fsync in progress)."""
+        self.stopping = True
+        self.wanted.set()
+        self.join()
 
 
 class TrialStream:
@@ -105,9 +112,11 @@ class TrialStream:
         The recorder columns to write, in the file's order (the header's).
     ready:
         Number of recorder rows that may be written so far (default: all appended rows).
-    handoff_s:
-        Loop time between hand-offs to the writer thread (default 0.25 s: with its fsync, a
-        SIGKILL loses at most about this much plus the formatting lag).
+    write_s:
+        Loop time between writes (default 0.25 s: what a SIGKILL may lose, plus the
+        formatting lag).
+    fsync_s:
+        Loop time between fsyncs (default 1 s; what a power cut may lose on top).
     rows_per_call:
         Rows formatted per :meth:`pump` call (default 2: about 35 µs with 18 columns, inside
         the loop's default 50 µs idle guard).
@@ -120,34 +129,38 @@ class TrialStream:
         columns: Sequence[str],
         *,
         ready: Callable[[], int] | None = None,
-        handoff_s: float = 0.25,
+        write_s: float = 0.25,
+        fsync_s: float = 1.0,
         rows_per_call: int = 2,
         float_format: str = "%.10g",
-        queue_chunks: int = 8,
     ) -> None:
-        if not (math.isfinite(handoff_s) and 0.0 <= handoff_s <= 1.0):
-            raise ValueError(f"handoff_s must be in [0, 1] (a crash may lose it), got "
-                             f"{handoff_s!r}")
+        for name, v in (("write_s", write_s), ("fsync_s", fsync_s)):
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1] s (a crash may lose it), got {v!r}")
         if rows_per_call < 1:
             raise ValueError(f"rows_per_call must be >= 1, got {rows_per_call!r}")
         self.recorder = recorder
         self.path = Path(path)
         self.columns = tuple(columns)
         self._idx = [recorder.index[c] for c in self.columns]
+        self._time_col = recorder.index.get("time_s")
         self._all_columns = self._idx == list(range(len(recorder.columns)))
         self._fmt = csv_row_format(self.columns, float_format) + "\n"
         self._ready = ready
-        self.handoff_s = float(handoff_s)
+        self.write_s = float(write_s)
+        self.fsync_s = float(fsync_s)
         self.rows_per_call = int(rows_per_call)
         self._pending: list[str] = []
         self._formatted = 0
-        self._handed = 0
+        self._written = 0
         self._pending_rows = 0
-        self._last_handoff = -math.inf
+        self._last_write = -math.inf
+        self._last_fsync = -math.inf
+        self._error: OSError | None = None
         self._closed = False
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
-        self._writer = _SyncWriter(self._fd, str(self.path), queue_chunks)
-        self._writer.start()
+        self._syncer = _Syncer(self._fd, str(self.path))
+        self._syncer.start()
 
     @property
     def rows_formatted(self) -> int:
@@ -155,13 +168,13 @@ class TrialStream:
 
     @property
     def rows_written(self) -> int:
-        """Rows handed to the writer (after :meth:`close`: the data rows in the file)."""
-        return self._handed
+        """Rows appended to the file so far (after :meth:`close`: its data rows)."""
+        return self._written
 
-    def wait_written(self) -> None:
-        """Block until every chunk handed over so far is written and fsync'd (for tests and
-        tools; the loop never calls it)."""
-        self._writer.queue.join()
+    @property
+    def error(self) -> OSError | None:
+        """The write or fsync error that stopped the writing, if any."""
+        return self._error or self._syncer.error
 
     def _limit(self) -> int:
         return self.recorder.rows if self._ready is None else min(self._ready(),
@@ -177,24 +190,59 @@ class TrialStream:
         self._formatted = start + n
         self._pending_rows += n
 
-    def _handoff(self) -> bool:
-        if self._writer.offer("".join(self._pending).encode("utf-8")):
-            self._pending.clear()
-            self._handed += self._pending_rows
-            self._pending_rows = 0
-            return True
-        return False
+    def _write(self) -> None:
+        if self._error is not None:
+            return
+        view = memoryview("".join(self._pending).encode("utf-8"))
+        try:
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as err:
+            self._error = err
+            return
+        self._pending.clear()
+        self._written += self._pending_rows
+        self._pending_rows = 0
 
     def pump(self, now_s: float) -> bool:
-        """Format up to ``rows_per_call`` ready rows; hand the lines over every
-        ``handoff_s``. Returns whether there was a row to format (the loop's idle protocol:
-        falsy = nothing left to do)."""
+        """Format up to ``rows_per_call`` ready rows; write every ``write_s``, ask for an
+        fsync every ``fsync_s``. Returns whether there was a row to format (the loop's idle
+        protocol: falsy = nothing left to do)."""
         n = min(self._limit() - self._formatted, self.rows_per_call)
         if n > 0:
             self._format(n)
-        if self._pending and now_s - self._last_handoff >= self.handoff_s and self._handoff():
-            self._last_handoff = now_s
+        if self._pending and now_s - self._last_write >= self.write_s:
+            self._last_write = now_s
+            self._write()
+            if now_s - self._last_fsync >= self.fsync_s:
+                self._last_fsync = now_s
+                self._syncer.wanted.set()
         return n > 0
+
+    def catch_up(self, now_s: float, max_lag_s: float = 0.5) -> bool:
+        """If the ready rows not yet written span more than ``max_lag_s`` of ``time_s``,
+        format and write them all now; returns whether it did.
+
+        For a loop so late that it has no idle time left (no :meth:`pump` call for many
+        periods): the caller calls this from its tick every few dozen ticks, after the
+        control work. On time it costs two array reads; it only works when pumping has
+        fallen behind, which keeps what a crash loses under ``max_lag_s + write_s``.
+        """
+        limit = self._limit()
+        if limit <= self._formatted or self._time_col is None:
+            return False
+        rec = self.recorder
+        t_new = float(rec.rows_between(limit - 1, limit)[0, self._time_col])
+        t_old = float(rec.rows_between(self._formatted, self._formatted + 1)[0, self._time_col])
+        if t_new - t_old < max_lag_s:
+            return False
+        self._format(limit - self._formatted)
+        self._last_write = now_s
+        self._write()
+        if now_s - self._last_fsync >= self.fsync_s:
+            self._last_fsync = now_s
+            self._syncer.wanted.set()
+        return True
 
     def close(self) -> int:
         """Write every ready row, fsync, close the file; return the data rows written.
@@ -202,27 +250,27 @@ class TrialStream:
         Raises :class:`StreamWriteError` (one line naming the file) if the disk refused.
         """
         if self._closed:
-            return self._handed
+            return self._written
         self._closed = True
         try:
             left = self._limit() - self._formatted
             if left > 0:
                 self._format(left)
             if self._pending:
-                data = "".join(self._pending).encode("utf-8")
-                self._writer.queue.put(data)  # may wait: the loop is over
-                self._pending.clear()
-                self._handed += self._pending_rows
-                self._pending_rows = 0
-            self._writer.queue.put(None)
-            self._writer.join()
+                self._write()
+            self._syncer.stop()
+            if self.error is None:
+                try:
+                    os.fsync(self._fd)  # the last rows
+                except OSError as sync_err:
+                    self._error = sync_err
         finally:
             os.close(self._fd)
-        if self._writer.error is not None:
-            err = self._writer.error
+        failed = self.error
+        if failed is not None:
             raise StreamWriteError(f"{self.path}: recording could not be written: "
-                                   f"{err.strerror or err}")
-        return self._handed
+                                   f"{failed.strerror or failed}")
+        return self._written
 
 
 class SessionStream:
@@ -263,7 +311,7 @@ def begin_session(
     pair: int = 1,
     trial: int = 1,
     comments: Sequence[str] = (),
-    handoff_s: float = 0.25,
+    write_s: float = 0.25,
 ) -> SessionStream:
     """Prepare the session's output folder and start streaming ``recorder`` into it.
 
@@ -284,5 +332,5 @@ def begin_session(
     begin_dataset(out, name=name, participants=parts)
     _, path = begin_trial(out, pair=pair, trial=trial, columns=recorder.columns,
                           comments=comments)
-    stream = TrialStream(recorder, path, recorder.columns, handoff_s=handoff_s)
+    stream = TrialStream(recorder, path, recorder.columns, write_s=write_s)
     return SessionStream(out, stream, pair, trial)

@@ -44,7 +44,7 @@ def _data_rows(path: Path) -> int:
 def test_the_streamed_file_is_the_whole_file_writers_text(tmp_path: Path) -> None:
     _, path = _new_trial(tmp_path)
     rec = SessionRecorder(COLS, block_rows=64)  # rows span many blocks
-    stream = TrialStream(rec, path, COLS, handoff_s=0.25)
+    stream = TrialStream(rec, path, COLS, write_s=0.25)
     for k in range(1500):
         rec.append(_row(k))
         stream.pump(k * 1e-3)
@@ -56,13 +56,12 @@ def test_the_streamed_file_is_the_whole_file_writers_text(tmp_path: Path) -> Non
 def test_rows_reach_the_disk_while_recording(tmp_path: Path) -> None:
     _, path = _new_trial(tmp_path)
     rec = SessionRecorder(COLS)
-    stream = TrialStream(rec, path, COLS, handoff_s=0.25)
+    stream = TrialStream(rec, path, COLS, write_s=0.25)
     for k in range(600):
         rec.append(_row(k))
         stream.pump(k * 1e-3)
-    stream.wait_written()
     on_disk = _data_rows(path)
-    # hand-offs at t = 0, 0.25 and 0.5 s: everything formatted up to the last one is on disk
+    # writes at t = 0, 0.25 and 0.5 s: everything formatted up to the last one is in the file
     assert 500 <= on_disk <= 600 and on_disk == stream.rows_written
     assert stream.close() == 600 and _data_rows(path) == 600
 
@@ -101,10 +100,12 @@ def test_a_column_subset_in_the_files_order(tmp_path: Path) -> None:
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
 def test_a_full_disk_never_blocks_the_loop_and_is_reported_at_close() -> None:
     rec = SessionRecorder(COLS)
-    stream = TrialStream(rec, "/dev/full", COLS, handoff_s=0.0, queue_chunks=2)
-    for k in range(3000):  # the writer fails at once; pump keeps going, never raises
+    stream = TrialStream(rec, "/dev/full", COLS, write_s=0.0)
+    for k in range(3000):  # the first write fails; pump keeps going, never raises
         rec.append(_row(k))
         stream.pump(k * 1e-3)
+    assert stream.error is not None and stream.rows_written == 0
+    assert stream.rows_formatted == 3000
     with pytest.raises(StreamWriteError, match=r"^/dev/full: recording could not be written: "
                                                r"No space left on device$"):
         stream.close()
@@ -132,3 +133,18 @@ def test_a_session_streamed_from_the_loops_idle_time(tmp_path: Path) -> None:
     assert entry.duration_s == pytest.approx(2.499)
     meta = json.loads((tmp_path / "sess" / "session.json").read_text())
     assert meta == {"ticks": 2500, "samples_written": 2500}
+
+
+def test_catch_up_writes_only_when_pumping_fell_behind(tmp_path: Path) -> None:
+    _, path = _new_trial(tmp_path)
+    rec = SessionRecorder(COLS)
+    stream = TrialStream(rec, path, COLS)
+    for k in range(400):  # a loop with no idle time: nothing pumped
+        rec.append(_row(k))
+    assert stream.catch_up(0.4) is False and stream.rows_written == 0  # 0.399 s behind
+    for k in range(400, 700):
+        rec.append(_row(k))
+    assert stream.catch_up(0.7) is True  # 0.699 s behind: all written at once
+    assert stream.rows_written == 700 == _data_rows(path)
+    assert stream.catch_up(0.7) is False
+    assert stream.close() == 700
