@@ -70,11 +70,20 @@ The controller (``exo_codmp.runtime.controller``, ``exo_codmp.runtime.config``):
     SESSION_COLUMNS                                # the session recording's columns
     exo_only_urdf(thigh_length_m, link_mass_kg, link_com_m, link_inertia_kgm2, armature_kgm2)
 
-Recording (``exo_codmp.runtime.recorder``, ``exo_codmp.runtime.acquisition``)::
+Recording (``exo_codmp.runtime.recorder``, ``exo_codmp.runtime.stream``,
+``exo_codmp.runtime.acquisition``)::
 
     SessionRecorder(columns, block_rows=60000, max_rows=None) .row_buffer() .append(row)
-        .array() .column_dict() .clear()
+        .rows_between(start, stop) .array() .column_dict() .clear()
+    TrialStream(recorder, csv_path, columns, *, ready=None, write_s=0.25, fsync_s=1.0,
+                rows_per_call=2)           # streams rows into a begin_trial CSV
+        .pump(now_s) (the loop's idle) ; .catch_up(now_s) ; .close() -> rows written
+    begin_session(out_dir, recorder, *, name, participants=None, comments=()) -> SessionStream
+        .pump(now_s) ; .finish(stop_reason, session) -> rows   # run/bench --record
+    StreamWriteError                           # the disk refused: one line, at close
     write_session(out_dir, columns, *, session, name=..., participants=None, pair=1, trial=1)
     append_recorded_trial(dataset_dir, columns, *, pair, trial, yaw0_deg=None, session=None)
-    RigConfig / load_rig_config(path) ; RigRecorder(node, config) ; RIG_COLUMNS
+    RigConfig / load_rig_config(path) ; RIG_COLUMNS
+    RigRecorder(node, config) .samples (rows through the last frame) .stream_columns()
+        .duration_s .columns()
 """
