@@ -379,6 +379,8 @@ def abandon_trial(dataset_path: str | Path, *, pair: int, trial: int) -> None:
         raise FormatError("holds data rows: not removed", source=str(path))
     doc, _ = read_toml(ds.toml_path, toml_display)
     del doc["trials"][i - 1]
+    if not any(t.uses_recording_keys for t in ds.trials if t is not entry):
+        doc["version"] = VERSION  # as it was before begin_trial
     validate_document(doc, toml_display)
     atomic_write_text(ds.toml_path, dumps_document(doc))
     path.unlink()

@@ -178,4 +178,24 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
     errs = [median_err(s) for s in shifts]
     best = int(np.argmin(errs))
     assert abs(shifts[best]) <= 0.0195 and errs[best] < 0.2, (shifts[best], errs[best])
-    assert abs(t[-1] - (raw.t_s[-1] - raw.t_s[0])) < 0.2
+    assert abs(t[-1] - (raw.t_s[-1] - raw.t_s[0])) < 0.2, proc.stderr[-600:]
+
+
+def test_record_with_no_rig_leaves_nothing_of_its_own(source: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[bus]\ninterface = 'virtual'\nchannel = 'rec_test_nobody'\n"
+                   "[[participants]]\nid = 'a'\npair = 1\nrole = 'P1'\ntied_leg = 'R'\n"
+                   "[[participants]]\nid = 'b'\npair = 1\nrole = 'P2'\ntied_leg = 'L'\n")
+    new = tmp_path / "new"
+    args = ["record", "--config", str(cfg), "--pair", "1", "--trial", "1", "--timeout", "0.2"]
+    assert main([*args, "--out", str(new)]) == 1
+    assert "nothing written" in capsys.readouterr().err
+    assert not new.exists()  # the folder it had made for the dataset is gone again
+    existing = _empty_target(source, tmp_path / "existing")
+    (existing / "NOTES.txt").write_text("mine")
+    before = (existing / "dataset.toml").read_bytes()
+    assert main([*args, "--out", str(existing)]) == 1
+    assert (existing / "dataset.toml").read_bytes() == before
+    assert sorted(p.name for p in existing.iterdir()) == ["NOTES.txt", "dataset.toml"]
