@@ -23,6 +23,7 @@ import sys
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["record_trial", "register", "run"]
 
@@ -35,7 +36,11 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "through the CAN drivers and append the trial to a dataset (format v1).",
     )
     p.add_argument("--config", required=True, metavar="TOML", help="rig configuration")
-    p.add_argument("--out", required=True, metavar="DATASET", help="dataset folder")
+    p.add_argument("--out", required=True, metavar="DATASET",
+                   help="dataset folder: an existing dataset gets the trial appended; an "
+                   "absent or empty folder becomes a new dataset; anything else is refused "
+                   "(docs/outputs.md)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--pair", type=int, required=True, metavar="K")
     p.add_argument("--trial", type=int, required=True, metavar="N")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -128,14 +133,13 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp._atomic import atomic_write_text
     from exo_codmp.dataset import (
         abandon_trial,
-        begin_dataset,
         begin_trial,
         finish_trial,
         load_dataset,
-        remove_empty_dataset,
+        write_dataset,
     )
-    from exo_codmp.dataset.reader import TOML_NAME
     from exo_codmp.hw import CanNode, open_bus
+    from exo_codmp.output_contract import claim_output
     from exo_codmp.runtime.acquisition import RigRecorder, load_rig_config
     from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.recorder import session_json_text
@@ -145,15 +149,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
     cfg = load_rig_config(args.config)
     out = Path(args.out)
-    # The output folder is prepared here (the output contract's check on --out runs first):
-    # a new dataset gets its dataset.toml, an existing one only the new trial's CSV and entry.
-    created = not (out / TOML_NAME).exists()
-    folder_created = not out.exists()
-    if created:
+    # the output contract: append to a dataset, create one in an absent or empty folder,
+    # refuse anything else (--force: move it aside first); then only the new trial's CSV
+    # and its entry are written (streamed)
+    claim = claim_output(out, command="record", kind="dataset", force=args.force)
+    if claim.state != "dataset":
         if not cfg.participants:
             raise InputError(f"{out} is not a dataset and the config has no [[participants]] "
                              "to create it with", source=args.config, key="participants")
-        begin_dataset(out, name=out.name or "recorded", participants=list(cfg.participants))
+        write_dataset(claim, name=out.resolve().name, participants=list(cfg.participants),
+                      trials=[])
     ds = load_dataset(out)
     if args.pair not in ds.pairs:
         raise InputError(f"unknown pair {args.pair}", source=ds.toml_path, key="participants")
@@ -169,13 +174,8 @@ def run(args: argparse.Namespace) -> int:
         columns = rec.stream_columns()
         yaw0 = cfg.yaw0_deg if "force_n" in columns else None
         comment = "recorded by exo-codmp record"
-        try:
-            _, csv_path = begin_trial(out, pair=args.pair, trial=args.trial, columns=columns,
-                                      yaw0_deg=yaw0, comments=(comment,))
-        except BaseException:
-            if created:  # leave nothing of ours behind
-                remove_empty_dataset(out, remove_folder=folder_created)
-            raise
+        _, csv_path = begin_trial(out, pair=args.pair, trial=args.trial, columns=columns,
+                                  yaw0_deg=yaw0, comments=(comment,))
         stream = TrialStream(rec.recorder, csv_path, columns, ready=lambda: rec.samples)
         reason = record_trial(rec, clock=MonotonicClock(), duration_s=args.duration,
                               timeout_s=args.timeout, progress=progress, stream=stream)
@@ -186,8 +186,6 @@ def run(args: argparse.Namespace) -> int:
         rows = stream.close() if stream is not None else 0
     if rows == 0:
         abandon_trial(out, pair=args.pair, trial=args.trial)
-        if created:
-            remove_empty_dataset(out, remove_folder=folder_created)
         print(f"exo-codmp record: no frame from the rig ({reason}); nothing written",
               file=sys.stderr)
         return 1

@@ -20,6 +20,7 @@ import sys
 from typing import Any
 
 from exo_codmp.errors import InputError
+from exo_codmp.output_contract import FORCE_HELP
 
 __all__ = ["check", "register", "run"]
 
@@ -38,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--record", default=None, metavar="DIR",
                    help="write the session (dataset format + session.json) to DIR")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--listen", type=float, default=0.5, metavar="S",
                    help="--check: how long to listen to the bus (default 0.5 s)")
     p.set_defaults(func=run)
@@ -107,21 +109,26 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.runtime.config import load_runtime_config
     from exo_codmp.runtime.controller import ExoController, RecoveryConfig
     from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.stream import CATCH_UP_EVERY, begin_session
+    from exo_codmp.runtime.stream import CATCH_UP_EVERY, begin_session, finish_claimed_session
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"must be > 0, got {args.duration}", key="--duration")
     cfg = load_runtime_config(args.config)
     if args.check:
         return check(cfg, listen_s=args.listen)
+    from exo_codmp.output_contract import claim_output
+
+    record = None if args.record is None else claim_output(
+        args.record, command="run", force=args.force)  # refused before the motor is enabled
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
     session = None
-    if args.record:
+    if record is not None:
         assert ctl.recorder is not None
         try:
-            # --record's folder is prepared here (the output contract's check runs first); the
-            # session is streamed into it as it runs (a crash loses at most ~0.5 s)
-            session = begin_session(args.record, ctl.recorder, name="exo-codmp run",
+            # the session is streamed into --record's folder as it runs (a crash loses at
+            # most ~0.5 s); the manifest is written at the clean stop
+            record.make_room()
+            session = begin_session(record.path, ctl.recorder, name="exo-codmp run",
                                     comments=("recorded by exo-codmp run",))
         except BaseException:
             ctl.close()
@@ -190,8 +197,9 @@ def run(args: argparse.Namespace) -> int:
           f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
           f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
           file=sys.stderr)
-    if session is not None:
+    if session is not None and record is not None:
         rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
+        finish_claimed_session(record)  # a clean stop: the folder is now run's output
         print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
     if ctl.enable_failed is not None:
         return 1

@@ -85,7 +85,6 @@ Public API
     finish_trial(dataset_path, *, pair, trial, samples, duration_s, stop_reason,
                  columns=None, comments=()) -> TrialEntry   # status = "complete"
     abandon_trial(dataset_path, *, pair, trial)   # undo begin_trial of a trial with no row
-    remove_empty_dataset(dataset_path, *, remove_folder=False)   # undo begin_dataset
 
     @dataclass(frozen=True)
     class NewTrial:
@@ -137,7 +136,6 @@ from exo_codmp.dataset.writer import (
     begin_dataset,
     begin_trial,
     finish_trial,
-    remove_empty_dataset,
     write_dataset,
 )
 
@@ -170,6 +168,5 @@ __all__ = [
     "begin_trial",
     "finish_trial",
     "load_dataset",
-    "remove_empty_dataset",
     "write_dataset",
 ]

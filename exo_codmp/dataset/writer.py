@@ -2,8 +2,10 @@
 trial streamed as it is recorded.
 
 Everything written is first checked by the reader's own validation, so a dataset written
-here always loads. Files are written beside their destination and renamed into place
-(:mod:`exo_codmp._atomic`): an existing dataset is never left half-written.
+here always loads. Files are written beside their destination and renamed into place: a
+whole folder under the output contract (:mod:`exo_codmp.output_contract`: it replaces only
+a folder it wrote itself, or an empty one), one trial with :mod:`exo_codmp._atomic`; an
+existing dataset is never left half-written.
 
 A streamed trial (format 1.1): :func:`begin_trial` creates the trial's CSV with its header
 only (never over an existing file) and then adds its ``[[trials]]`` entry with
@@ -24,7 +26,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from exo_codmp._atomic import atomic_dir, atomic_write_text
+from exo_codmp._atomic import atomic_write_text
 from exo_codmp.dataset.csvio import CsvTable, csv_header_text, format_csv
 from exo_codmp.dataset.errors import (
     DuplicateTrialError,
@@ -51,9 +53,10 @@ from exo_codmp.dataset.reader import (
     validate_columns,
     validate_document,
 )
+from exo_codmp.output_contract import OutputClaim, as_claim, output_dir
 
 __all__ = ["abandon_trial", "append_trial", "begin_dataset", "begin_trial", "finish_trial",
-           "remove_empty_dataset", "write_dataset"]
+           "write_dataset"]
 
 
 def _participant(p: Participant | Mapping[str, Any], i: int) -> Participant:
@@ -124,7 +127,7 @@ def _csv_text(t: NewTrial, entry: TrialEntry, float_format: str, root: Path) -> 
 
 
 def write_dataset(
-    path: str | Path,
+    path: str | Path | OutputClaim,
     *,
     name: str,
     participants: Sequence[Participant | Mapping[str, Any]],
@@ -138,7 +141,10 @@ def write_dataset(
     Parameters
     ----------
     path:
-        The dataset folder. If it exists it is replaced only once the new one is complete.
+        The dataset folder, or a claim of it (:func:`exo_codmp.output_contract.claim_output`).
+        A path is claimed as command ``write_dataset``: it may be absent, empty or an earlier
+        ``write_dataset`` output (replaced only once the new one is complete); anything else
+        is refused (:class:`exo_codmp.output_contract.OutputRefused`).
     name:
         The dataset's ``name``.
     participants:
@@ -161,7 +167,8 @@ def write_dataset(
         doc["metadata"] = dict(metadata)
     doc["participants"] = [p.to_toml() for p in parts]
     doc["trials"] = [e.to_toml() for e in entries]
-    root = Path(path)
+    claim = as_claim(path, command="write_dataset")
+    root = claim.path
     validate_document(doc, str(root / TOML_NAME))
     try:
         toml_text = dumps_document(doc)
@@ -169,7 +176,7 @@ def write_dataset(
         raise FormatError(f"cannot be written as TOML: {err}", key="metadata") from err
     texts = [(e.file, _csv_text(t, e, float_format, root))
              for t, e in zip(news, entries, strict=True)]
-    with atomic_dir(root) as tmp:
+    with output_dir(claim) as tmp:
         for i, (file, text) in enumerate(texts, start=1):
             target = resolve_inside(tmp, file, TOML_NAME, f"trials[{i}].file")
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -385,16 +392,3 @@ def abandon_trial(dataset_path: str | Path, *, pair: int, trial: int) -> None:
     atomic_write_text(ds.toml_path, dumps_document(doc))
     path.unlink()
 
-
-def remove_empty_dataset(dataset_path: str | Path, *, remove_folder: bool = False) -> None:
-    """Remove the ``dataset.toml`` of a dataset with no trials (one :func:`begin_dataset`
-    wrote and nothing used), and the folder too if ``remove_folder`` and it is then empty."""
-    ds = load_dataset(dataset_path)
-    if ds.trials:
-        raise FormatError("has trials: not removed", source=str(ds.toml_path), key="trials")
-    ds.toml_path.unlink()
-    if remove_folder:
-        try:
-            Path(dataset_path).rmdir()
-        except OSError:
-            pass  # not empty: whatever else is there stays

@@ -40,6 +40,7 @@ format 1.1 whose ``session.json`` is written at the clean stop.
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import threading
@@ -53,7 +54,7 @@ from exo_codmp.errors import ExoCodmpError
 from exo_codmp.runtime.recorder import SessionRecorder, session_json_text
 
 __all__ = ["CATCH_UP_EVERY", "SessionStream", "StreamWriteError", "TrialStream",
-           "begin_session"]
+           "begin_session", "finish_claimed_session"]
 
 #: Ticks between a loop's calls of :meth:`TrialStream.catch_up` (``record``, ``run``).
 CATCH_UP_EVERY = 50
@@ -322,9 +323,58 @@ def begin_session(
     and the ``[[trials]]`` entry ``status = "recording"`` (format 1.1), and returns the
     stream. Every recorder column is written.
     """
-    from exo_codmp.dataset import begin_dataset, begin_trial
 
     out = Path(out_dir)
+    try:
+        return _begin_session(out, recorder, name=name, participants=participants, pair=pair,
+                              trial=trial, comments=comments, write_s=write_s)
+    except OSError as err:
+        if isinstance(err, ExoCodmpError):
+            raise
+        raise _write_error(err, out, "cannot start the recording") from err
+
+
+def _write_error(err: OSError, out: Path, what: str) -> Exception:
+    from exo_codmp.output_contract import OutputPathError, OutputWriteError
+
+    why = " ".join(str(err.strerror or err).split())
+    failed: OutputPathError | OutputWriteError
+    if err.errno in (errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EEXIST,
+                     errno.EISDIR, errno.ENAMETOOLONG, errno.ELOOP):
+        failed = OutputPathError(f"{what}: {why}; choose a writable path", source=str(out))
+    else:
+        failed = OutputWriteError(f"{out}: {what}: {why}")
+    failed.cause = err
+    return failed
+
+
+def finish_claimed_session(claim: Any) -> None:
+    """Write the output manifest of a session folder after its clean stop
+    (:func:`exo_codmp.output_contract.write_manifest`). If that fails, the recording stays
+    (it is complete and the user's data) and the error says so in one line."""
+    from exo_codmp.output_contract import OutputPathError, OutputWriteError, write_manifest
+
+    try:
+        write_manifest(claim)
+    except (OutputPathError, OutputWriteError) as err:
+        raise _write_error(err.cause, claim.path, "the recording is complete and kept, but "
+                           "its output manifest could not be written (a rerun onto it is "
+                           "refused)") from err
+
+
+def _begin_session(
+    out: Path,
+    recorder: SessionRecorder,
+    *,
+    name: str,
+    participants: Sequence[Mapping[str, Any]] | None,
+    pair: int,
+    trial: int,
+    comments: Sequence[str],
+    write_s: float,
+) -> SessionStream:
+    from exo_codmp.dataset import begin_dataset, begin_trial
+
     parts = list(participants) if participants is not None else [
         {"id": "wearer", "pair": pair, "role": "P1", "tied_leg": "R"},
         {"id": "controller", "pair": pair, "role": "P2", "tied_leg": "R"},

@@ -208,4 +208,6 @@ def test_begin_trial_never_writes_over_an_existing_file(tmp_path: Path) -> None:
         begin_trial(d, pair=1, trial=3, columns=("time_s", "knee_p1_deg", "knee_p2_deg"))
     assert not (d / "pair1_trial3.csv").exists()
     assert (d / "dataset.toml").read_bytes() == toml_before
-    assert sorted(os.listdir(d)) == ["dataset.toml", "pair1_trial1.csv", "pair1_trial2.csv"]
+    assert {"dataset.toml", "pair1_trial1.csv", "pair1_trial2.csv"} <= set(os.listdir(d))
+    assert not any(n.endswith(".csv") and n not in ("pair1_trial1.csv", "pair1_trial2.csv")
+                   for n in os.listdir(d))

@@ -181,7 +181,7 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
     assert abs(t[-1] - (raw.t_s[-1] - raw.t_s[0])) < 0.2, proc.stderr[-600:]
 
 
-def test_record_with_no_rig_leaves_nothing_of_its_own(source: Path, tmp_path: Path,
+def test_record_with_no_rig_leaves_no_trial(source: Path, tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]
                                                        ) -> None:
     cfg = tmp_path / "rig.toml"
@@ -192,10 +192,11 @@ def test_record_with_no_rig_leaves_nothing_of_its_own(source: Path, tmp_path: Pa
     args = ["record", "--config", str(cfg), "--pair", "1", "--trial", "1", "--timeout", "0.2"]
     assert main([*args, "--out", str(new)]) == 1
     assert "nothing written" in capsys.readouterr().err
-    assert not new.exists()  # the folder it had made for the dataset is gone again
+    assert load_dataset(new).trials == ()  # the dataset it created, with no trial in it
     existing = _empty_target(source, tmp_path / "existing")
     (existing / "NOTES.txt").write_text("mine")
     before = (existing / "dataset.toml").read_bytes()
+    names = sorted(p.name for p in existing.iterdir())
     assert main([*args, "--out", str(existing)]) == 1
     assert (existing / "dataset.toml").read_bytes() == before
-    assert sorted(p.name for p in existing.iterdir()) == ["NOTES.txt", "dataset.toml"]
+    assert sorted(p.name for p in existing.iterdir()) == names  # no CSV left behind
