@@ -43,6 +43,7 @@ from __future__ import annotations
 import errno
 import math
 import os
+import shutil
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -325,13 +326,17 @@ def begin_session(
     """
 
     out = Path(out_dir)
+    existed = os.path.lexists(out)
     try:
         return _begin_session(out, recorder, name=name, participants=participants, pair=pair,
                               trial=trial, comments=comments, write_s=write_s)
-    except OSError as err:
-        if isinstance(err, ExoCodmpError):
-            raise
-        raise _write_error(err, out, "cannot start the recording") from err
+    except BaseException as err:
+        if not existed:  # the folder is this call's own, just made: leave nothing of it
+            shutil.rmtree(out, ignore_errors=True)
+        if isinstance(err, OSError) and not isinstance(err, ExoCodmpError):
+            raise _write_error(err, out, "cannot start the recording; nothing was "
+                               "written") from err
+        raise
 
 
 def _write_error(err: OSError, out: Path, what: str) -> Exception:
