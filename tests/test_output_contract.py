@@ -114,6 +114,8 @@ COMMANDS: dict[str, tuple[str, Argv]] = {
     "can decode --out": ("file", lambda o, w: ["can", "decode", str(w["log"]), "--profile",
                                                "ak80-9_mit_v2", "--out", o]),
 }
+#: Written in place as they record (a crash keeps what was recorded, docs/dataset-format.md).
+STREAMED = {"bench --record", "run --record"}
 CHEAP = ["fit --out", "sweep --out", "synth", "record --out", "bench --record",
          "bench --can-log", "run --record", "can decode --out"]  # demo: see the slow tests
 
@@ -390,7 +392,18 @@ def test_write_failure_leaves_nothing_and_says_so(
     last = [ln for ln in err.splitlines() if ln.strip()][-1]
     assert str(out) in last and os.strerror(code) in last, err
     assert rc == (1 if code == errno.ENOSPC else 2), err
-    assert snapshot(area) == before  # no partial output, no hidden temporary, no "sub"
+    if cmd in STREAMED:
+        # written in place while it ran (so that a crash keeps it): the failure, met when
+        # the manifest is written after the clean stop, keeps the complete recording
+        from exo_codmp.dataset import load_dataset
+
+        after = snapshot(area)
+        assert after["keep.txt"] == before["keep.txt"]
+        assert "is complete and kept" in last
+        assert load_dataset(out).trial_entry(1, 1).status == "complete"
+        assert not any(Path(k).name.startswith(".") for k in after)  # no hidden temporary
+    else:
+        assert snapshot(area) == before  # no partial output, no hidden temporary, no "sub"
 
 
 def test_failed_replacement_keeps_the_previous_output(

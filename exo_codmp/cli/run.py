@@ -193,23 +193,35 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
     from exo_codmp.runtime.clock import MonotonicClock
     from exo_codmp.runtime.controller import ExoController, RecoveryConfig
     from exo_codmp.runtime.loop import FixedRateLoop
-    from exo_codmp.runtime.recorder import write_session
+    from exo_codmp.runtime.stream import CATCH_UP_EVERY, begin_session, finish_claimed_session
 
     ctl = ExoController.from_config(cfg, recovery=RecoveryConfig(), record=True)
-    if guard is not None:
-        try:
+    session = None
+    try:
+        if guard is not None:
             guard.wait_ready()
-        except BaseException:
-            ctl.close()
-            raise
+        if record is not None:
+            assert ctl.recorder is not None
+            # the session is streamed into --record's folder as it runs (a crash loses at
+            # most ~0.5 s); the manifest is written at the clean stop
+            record.make_room()
+            session = begin_session(record.path, ctl.recorder, name="exo-codmp run",
+                                    comments=("recorded by exo-codmp run",))
+    except BaseException:
+        ctl.close()
+        raise
     clock = MonotonicClock()
     period = cfg.dt_s
     reset_requested = threading.Event()
     loop: FixedRateLoop
     status_every = max(1, round(1.0 / period))
 
+    catch_up = session.stream.catch_up if session is not None else None
+
     def tick(t_s: float, dt_s: float) -> None:
         ctl.tick(t_s, dt_s)
+        if catch_up is not None and ctl.counters.ticks % CATCH_UP_EVERY == 0:
+            catch_up(t_s)  # only works when the loop left no idle time to write the rows
         if reset_requested.is_set():
             reset_requested.clear()
             if ctl.safe.reset(t_s):
@@ -231,22 +243,30 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
         stop_info["reason"] = reason
 
     # receive and decode the frames that arrive while the loop waits, so the tick's own poll
-    # finds little left to do (docs/runtime.md, "Real time over udp_multicast")
-    idle = None if ctl.threaded else ctl.node.prefetch
+    # finds little left to do (docs/runtime.md, "Real time over udp_multicast"); then write
+    # the recording's rows (never in the tick)
+    idle: Any = None if ctl.threaded else ctl.node.prefetch
+    if session is not None:
+        prefetch, pump = idle, session.pump
+        idle = pump if prefetch is None else (lambda now: prefetch(now) or pump(now))
     loop = FixedRateLoop(tick, rate_hz=cfg.rate_hz, clock=clock, on_stop=on_stop,
                          realtime=cfg.realtime, idle=idle)
     old = None
     if hasattr(signal, "SIGUSR1"):
         old = signal.signal(signal.SIGUSR1, lambda s, f: reset_requested.set())
     t0 = clock.now()
+    finished = False
     try:
         ctl.start(t0)
         res = loop.run(duration_s=args.duration)
+        finished = True
     finally:
         if old is not None:
             signal.signal(signal.SIGUSR1, old)
         print("", file=sys.stderr)
         ctl.close()
+        if session is not None and not finished:
+            session.stream.close()  # the rows so far stay on disk, the entry "recording"
     summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
                "realtime": res.realtime.to_dict()}
     lat = res.stats["tick_latency_us"]
@@ -256,10 +276,10 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
           f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
           f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
           file=sys.stderr)
-    if record is not None and ctl.recorder is not None:
-        write_session(record, ctl.recorder.column_dict(), session=summary,
-                      name="exo-codmp run")
-        print(f"wrote {args.record}", file=sys.stderr)
+    if session is not None and record is not None:
+        rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
+        finish_claimed_session(record)  # a clean stop: the folder is now run's output
+        print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
     code, detail = session_exit(
         stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
         faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
