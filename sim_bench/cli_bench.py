@@ -858,7 +858,8 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--can-log", default=None, metavar="FILE",
                    help="log the controller's CAN traffic (python-can Logger: .asc .blf .log)")
     p.add_argument("--record", default=None, metavar="DIR",
-                   help="write the session recording (dataset format + session.json)")
+                   help="write the session recording (dataset format + session.json); "
+                   "--bus virtual or lockstep only")
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -964,6 +965,10 @@ def run(args: argparse.Namespace) -> int:
 
         load_model(model)  # fail early, one line, exit 2
     bus = args.bus
+    if args.record is not None and bus not in ("virtual", "lockstep"):
+        # the two-process bench keeps no recording: say so rather than ignore the flag
+        raise InputError(f"--record works with --bus virtual or lockstep only, not {bus}",
+                         key="--record")
     # the output contract (docs/outputs.md): refused here, before the run, not after it
     rec = None if args.record is None else claim_output(args.record, command="bench",
                                                         force=args.force)

@@ -45,8 +45,8 @@ def config(tmp_path: Path, reference: str = "", extra: str = "") -> Path:
     # run needs the unit's firmware CAN timeout stated (docs/deploying.md)
     if "[actuator]" in extra:
         extra = extra.replace("[actuator]\n", "[actuator]\nfirmware_timeout_s = 0.025\n", 1)
-    else:
-        extra = f"[actuator]\nfirmware_timeout_s = 0.025\n{extra}"
+    else:  # after extra: its own keys belong to the [safety] table above it
+        extra = f"{extra}\n[actuator]\nfirmware_timeout_s = 0.025\n"
     p.write_text(f"""rate_hz = 1000.0
 realtime = false
 [bus]
@@ -79,6 +79,14 @@ def test_bench_can_log_of_an_unknown_format_is_one_line(tmp_path: Path) -> None:
     log = tmp_path / "x.xyz"
     one_line(["bench", "--can-log", str(log)], "--can-log", ".xyz", ".asc")
     assert not log.exists()
+
+
+@pytest.mark.parametrize("bus", ["udp_multicast", "socketcan:vcan9"])
+def test_bench_record_on_a_two_process_bus_is_refused_not_ignored(tmp_path: Path,
+                                                                  bus: str) -> None:
+    out = tmp_path / "session"
+    one_line(["bench", "--bus", bus, "--record", str(out)], "--record", "lockstep")
+    assert not out.exists()
 
 
 def test_run_check_listen_must_be_positive(tmp_path: Path) -> None:

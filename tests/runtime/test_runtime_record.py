@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from exo_codmp.cli import main
+from exo_codmp.cli.exit_codes import ExitCode
 from exo_codmp.cli.record import _Progress, record_trial
 from exo_codmp.dataset import load_dataset, write_dataset
 from exo_codmp.hw import CanNode
@@ -189,13 +190,13 @@ def test_record_with_no_rig_leaves_no_trial(source: Path, tmp_path: Path,
                    "[[participants]]\nid = 'b'\npair = 1\nrole = 'P2'\ntied_leg = 'L'\n")
     new = tmp_path / "new"
     args = ["record", "--config", str(cfg), "--pair", "1", "--trial", "1", "--timeout", "0.2"]
-    assert main([*args, "--out", str(new)]) == 1
+    assert main([*args, "--out", str(new)]) == ExitCode.ENABLE_FAILED
     assert "nothing written" in capsys.readouterr().err
     assert load_dataset(new).trials == ()  # the dataset it created, with no trial in it
     existing = _empty_target(source, tmp_path / "existing")
     (existing / "NOTES.txt").write_text("mine")
     before = (existing / "dataset.toml").read_bytes()
     names = sorted(p.name for p in existing.iterdir())
-    assert main([*args, "--out", str(existing)]) == 1
+    assert main([*args, "--out", str(existing)]) == ExitCode.ENABLE_FAILED
     assert (existing / "dataset.toml").read_bytes() == before
     assert sorted(p.name for p in existing.iterdir()) == names  # no CSV left behind

@@ -25,7 +25,7 @@ import pytest
 from exo_codmp.cli import main
 from exo_codmp.dataset import load_dataset, write_dataset
 from sim_bench.cli_bench import default_model_path
-from sim_bench.netns import NETNS_ENV_FLAG, netns_available, netns_command
+from sim_bench.netns import netns_available, netns_command
 from sim_bench.synth import SynthConfig, write_synth
 
 KILL_AFTER_S = 6.0
@@ -115,8 +115,7 @@ def test_sigkill_record_keeps_all_but_the_last_second(tmp_path: Path,
             --interface udp_multicast --channel 239.74.163.11 &
         wait
     """)
-    proc = subprocess.Popen(netns_command(["sh", "-c", script]), start_new_session=True,
-                            env={**os.environ, NETNS_ENV_FLAG: "1"})
+    proc = subprocess.Popen(netns_command(["sh", "-c", script]), start_new_session=True)
     try:
         _poll(lambda: pidfile.exists() and pidfile.read_text().strip() != "", 30, "the pid",
               proc)
@@ -139,6 +138,8 @@ def _exo_config(tmp_path: Path, group: str) -> Path:
         [bus]
         interface = "udp_multicast"
         channel = "{group}"
+        [actuator]
+        firmware_timeout_s = 0.025
         [reference]
         generator = "codmp"
         model = "{default_model_path()}"
@@ -168,8 +169,7 @@ def test_sigkill_run_record_keeps_all_but_the_last_second(
         echo $! > {pidfile}
         wait
     """)
-    proc = subprocess.Popen(netns_command(["sh", "-c", script]), start_new_session=True,
-                            env={**os.environ, NETNS_ENV_FLAG: "1"})
+    proc = subprocess.Popen(netns_command(["sh", "-c", script]), start_new_session=True)
     try:
         _poll(lambda: pidfile.exists() and pidfile.read_text().strip() != "", 30, "the pid",
               proc)
