@@ -25,8 +25,9 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "guard",
         help="the bus guardian: stop the actuator when the controller goes silent",
         description="Listen to the controller's command frames on the configured bus and, "
-        "when they stop for [guard] missed_periods control periods (default 3), send exit "
-        "motor mode to the actuator until its reply shows zero torque; exit status 3 after "
+        "when they stop for [guard] missed_periods control periods (default 3 with realtime "
+        "= true, 20 without), send exit motor mode to the actuator until its reply shows "
+        "zero torque; exit status 3 after "
         "such a stop (4 if never acknowledged), 0 after a clean stop. It never sends while "
         "command frames flow. exo-codmp run starts it beside itself unless [guard] enabled "
         "= false.",
@@ -56,7 +57,7 @@ def run_guard(args: argparse.Namespace) -> int:
     node = CanNode(open_bus(**cfg.bus.kwargs()), owns_bus=True, send_errors="count")
     try:
         guardian = BusGuardian(node, [(profile, motor_id)], period_s=cfg.dt_s,
-                               missed_periods=cfg.guard.missed_periods,
+                               missed_periods=cfg.guard_missed_periods,
                                clock=MonotonicClock().now)
         guardian.parent_pid = args.parent_pid
         guardian.handle_signals()
@@ -66,7 +67,7 @@ def run_guard(args: argparse.Namespace) -> int:
                 os.close(args.ready_fd)
             guardian.say(f"watching {profile.name}#{motor_id} on "
                          f"{cfg.bus.interface or 'the configured bus'}: exit motor mode after "
-                         f"{cfg.guard.missed_periods:g} periods "
+                         f"{cfg.guard_missed_periods:g} periods "
                          f"({guardian.deadline_s * 1e3:.1f} ms) without a command frame")
             rc = guardian.run()
         # what follows must not be cut short by a SIGTERM (run's stop) landing in the

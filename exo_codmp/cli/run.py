@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         args.record, command="run", force=args.force)  # refused before the motor is enabled
     guard = _start_guardian(cfg, args.config)
     try:
-        rc = _drive(args, cfg, guard, record)
+        code, detail = _drive(args, cfg, guard, record)
     finally:
         grc = 0 if guard is None else guard.stop()
     if grc != 0 and guard is not None:
@@ -159,10 +159,9 @@ def run(args: argparse.Namespace) -> int:
                 EXIT_TRIPPED: "stopped the actuator (exit status 3)",
                 EXIT_NOT_ACKNOWLEDGED: "sent exit motor mode, NOT acknowledged (exit status 4)"
                 }.get(grc, f"ended with exit status {grc}")
-        return finish("run", ExitCode.FAILURE,
-                      f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines",
-                      stopped=True)
-    return rc
+        code = ExitCode.FAILURE
+        detail = f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines"
+    return finish("run", code, detail, stopped=True)
 
 
 def _start_guardian(cfg: Any, config_path: str) -> Any:
@@ -186,7 +185,9 @@ def _start_guardian(cfg: Any, config_path: str) -> Any:
     return GuardianProcess(config_path)
 
 
-def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
+def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
+           ) -> tuple[ExitCode, str]:
+    """Enable, run the loop, stop, write the recording: the session's exit code and detail."""
     import signal
     import threading
 
@@ -280,7 +281,6 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any) -> int:
         rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
         finish_claimed_session(record)  # a clean stop: the folder is now run's output
         print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
-    code, detail = session_exit(
+    return session_exit(
         stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
         faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
-    return finish("run", code, detail, stopped=True)

@@ -211,13 +211,23 @@ class EnableConfig:
 class GuardConfig:
     """The bus guardian (``exo-codmp guard``, docs/deploying.md): ``run`` starts it beside
     itself unless ``enabled = false``; it stops the actuator when the controller's command
-    frames stop for ``missed_periods`` control periods."""
+    frames stop for ``missed_periods`` control periods (unset: see
+    :meth:`RuntimeConfig.guard_missed_periods`)."""
 
     enabled: bool = True
-    missed_periods: float = 3.0
+    missed_periods: float | None = None
 
     def __post_init__(self) -> None:
-        _num("missed_periods", self.missed_periods, lo=2.0, hi=1000.0)
+        if self.missed_periods is not None:
+            _num("missed_periods", self.missed_periods, lo=2.0, hi=1000.0)
+
+
+#: The guardian's deadline in control periods when ``[guard] missed_periods`` is not set: 3 for
+#: a controller that runs SCHED_FIFO (``realtime = true``), 20 for one that does not, whose
+#: worst ticks were measured at 4-5 ms on an idle 2-core machine (a 3-period guardian stopped
+#: such a live controller in 3 of 3 runs of tests/runtime/test_runtime_stream_kill.py).
+GUARD_MISSED_PERIODS_REALTIME = 3.0
+GUARD_MISSED_PERIODS_NOT_REALTIME = 20.0
 
 
 @dataclass(frozen=True)
@@ -249,6 +259,16 @@ class RuntimeConfig:
     @property
     def dt_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def guard_missed_periods(self) -> float:
+        """The guardian's deadline in periods: ``[guard] missed_periods`` if set, else 3 with
+        ``realtime = true`` and 20 without (a controller without SCHED_FIFO has ticks of
+        several ms, which a 3-period guardian would take for a dead controller)."""
+        if self.guard.missed_periods is not None:
+            return self.guard.missed_periods
+        return (GUARD_MISSED_PERIODS_REALTIME if self.realtime
+                else GUARD_MISSED_PERIODS_NOT_REALTIME)
 
 
 @contextlib.contextmanager

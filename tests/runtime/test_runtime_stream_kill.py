@@ -173,8 +173,12 @@ def test_sigkill_run_record_keeps_all_but_the_last_second(
     try:
         _poll(lambda: pidfile.exists() and pidfile.read_text().strip() != "", 30, "the pid",
               proc)
-        _poll(lambda: _last_seconds(err, r"\r\s*([0-9.]+) s  ") >= KILL_AFTER_S, 90,
-              "6 s of running", proc)
+        try:
+            _poll(lambda: _last_seconds(err, r"\r\s*([0-9.]+) s  ") >= KILL_AFTER_S, 90,
+                  "6 s of running", proc)
+        except AssertionError as e:  # say what run printed: its last lines name the reason
+            tail = err.read_text(errors="replace")[-600:] if err.exists() else "(no output)"
+            raise AssertionError(f"{e}; run's stderr ends: {tail!r}") from None
         _kill(int(pidfile.read_text()))
     finally:
         _stop_group(proc)
