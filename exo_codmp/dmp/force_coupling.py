@@ -57,6 +57,11 @@ from exo_codmp.dmp.periodic import TWO_PI
 __all__ = ["CouplingState", "LearnedCoupling", "force_features", "learned_coupling"]
 
 FloatArray = NDArray[np.float64]
+
+
+def _solve(m: FloatArray, v: FloatArray) -> FloatArray:
+    """``m x = v`` as a float64 array (numpy types solve's result as any floating dtype)."""
+    return np.asarray(np.linalg.solve(m, v), dtype=np.float64)
 _GATE_CYCLES = 8  # the gate judges the last 8 held-out cycles
 
 
@@ -238,7 +243,7 @@ def learned_coupling(
     eye = np.eye(d)
     A = np.zeros((d, d))
     b = np.zeros(d)
-    theta = np.zeros(d)
+    theta: FloatArray = np.zeros(d)
     ok_r = out_mask & np.isfinite(y_dmp)
     resid = np.where(ok_r, y - np.where(np.isfinite(y_dmp), y_dmp, 0.0), 0.0)
     raw = np.zeros(n)
@@ -249,7 +254,7 @@ def learned_coupling(
         A, b = state.info.copy(), state.moment.copy()
         gains_held = list(state.held_out_gains)
         g = state.gate
-        theta = np.linalg.solve(A + rho * eye, b)
+        theta = _solve(A + rho * eye, b)
     fitted = state is not None
     for k, (s, _e) in enumerate(cycles):
         nxt = cycles[k + 1][0] if k + 1 < len(cycles) else n
@@ -269,7 +274,7 @@ def learned_coupling(
                 gains_held = [*gains_held, gain_k][-_GATE_CYCLES:]
         A = lam * A + x.T @ x
         b = lam * b + x.T @ r
-        theta = np.linalg.solve(A + rho * eye, b)
+        theta = _solve(A + rho * eye, b)
         fitted = True
         g = _gate(gains_held)
     st = CouplingState(A, b, tuple(gains_held), g, f_scale, tuple(names))
