@@ -365,7 +365,7 @@ class _CommandPlan:
         _n, _k, self.t_lo, self.t_hi, self.t_enc = self.fields[4]
         self.t_shift = self.shifts[4]
 
-    def torque_only_data(self, tau_ff_nm: float) -> bytes | None:
+    def torque_only_data(self, tau_ff_nm: object) -> bytes | None:
         """The bytes :func:`make_command` gives for ``p = v = kp = kd = 0`` and this torque
         (N·m), or None when only the general path can tell (a torque that is not a float,
         not finite or out of range; a frame that would alias a special payload)."""
@@ -400,11 +400,11 @@ def _plan(profile: object, kind: type[_P]) -> _P:
 def make_command(
     profile: ActuatorProfile,
     *,
-    p_rad: float,
-    v_rad_s: float,
-    kp: float,
-    kd: float,
-    tau_ff_nm: float,
+    p_rad: object,
+    v_rad_s: object,
+    kp: object,
+    kd: object,
+    tau_ff_nm: object,
     motor_id: int | None = None,
 ) -> Frame:
     """Build an MIT command frame (8 bytes) from SI setpoints in the exoskeleton's convention.
@@ -616,12 +616,12 @@ def make_reply(
     profile: ActuatorProfile,
     *,
     motor_id: int,
-    p_rad: float,
-    v_rad_s: float,
-    tau_nm: float,
-    temperature_c: float | None = None,
+    p_rad: object,
+    v_rad_s: object,
+    tau_nm: object,
+    temperature_c: object = None,
     error_code: int = 0,
-    bus_voltage_v: float | None = None,
+    bus_voltage_v: object = None,
 ) -> Frame:
     """Build the state reply a motor with this profile sends (``reply.dlc`` bytes).
 
@@ -675,7 +675,7 @@ def _sig_bytes(profile: SensorProfile, s: SignalSpec) -> tuple[int, int]:
     return s.start_byte, s.start_byte + s.bits // 8
 
 
-def make_sensor_frame(profile: SensorProfile, **values: float) -> Frame:
+def make_sensor_frame(profile: SensorProfile, **values: object) -> Frame:
     """Encode SI values by signal name (every signal required; the counter and status are
     integers). Out-of-range or non-finite values raise :class:`CommandRangeError`; physical
     values are rounded to the nearest code."""

@@ -320,8 +320,8 @@ class ActuatorDriver:
         self.counters.tx_special += 1
         return True
 
-    def command(self, now_s: float, *, p_rad: float, v_rad_s: float, kp: float, kd: float,
-                tau_ff_nm: float) -> bool:
+    def command(self, now_s: float, *, p_rad: object, v_rad_s: object, kp: object,
+                kd: object, tau_ff_nm: object) -> bool:
         """Send one MIT command (SI, exoskeleton convention; see ``make_command``).
 
         Returns ``False`` when held (zeroing blackout) or refused by the bus with
@@ -351,7 +351,7 @@ class ActuatorDriver:
             self.last_command_s = now_s
         return ok
 
-    def command_torque(self, now_s: float, tau_ff_nm: float) -> bool:
+    def command_torque(self, now_s: float, tau_ff_nm: object) -> bool:
         """Pure torque mode: ``command(now_s, p_rad=0, v_rad_s=0, kp=0, kd=0,
         tau_ff_nm=tau_ff_nm)``, the same frame, checks and counters, with the four fixed
         fields encoded once (``_CommandPlan.torque_only_data``; any torque the fast

@@ -315,7 +315,9 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
     assert kills, f"every attempt was a stall of the live controller: {recs}"
     for r in kills:
         assert r["zero_after_deadline_ms"] is not None and r["zero_after_deadline_ms"] <= 5.0, r
-        assert abs(r["last_command_torque_nm"]) > 0.3, r  # a torque was applied when killed
+        # a torque was applied when killed: above the 0.1 N m the guardian counts as zero (the
+        # peer kills once it has seen > 1 N m, but the torque moves on in the ms before)
+        assert abs(r["last_command_torque_nm"]) > 0.15, r
         assert r["guard_rc"] == EXIT_TRIPPED, r
         assert any("acknowledged" in ln for ln in r["log"]), r
 
