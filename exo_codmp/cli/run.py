@@ -218,6 +218,7 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
     status_every = max(1, round(1.0 / period))
 
     catch_up = session.stream.catch_up if session is not None else None
+    guard_exited: list[int | None] = []  # the guardian ended during the session: not a success
 
     def tick(t_s: float, dt_s: float) -> None:
         ctl.tick(t_s, dt_s)
@@ -230,6 +231,7 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
         if ctl.enable_failed is not None:
             loop.request_stop(f"enable failed: {ctl.enable_failed}")
         if guard is not None and ctl.counters.ticks % 100 == 0 and guard.poll() is not None:
+            guard_exited.append(guard.poll())
             loop.request_stop(f"the bus guardian exited (status {guard.poll()})")
         if ctl.counters.ticks % status_every == 0:
             tau = ctl.last_tau_nm
@@ -281,6 +283,10 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
         rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
         finish_claimed_session(record)  # a clean stop: the folder is now run's output
         print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
-    return session_exit(
+    code, detail = session_exit(
         stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
         faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
+    if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
+        return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
+                                 f"{guard_exited[0]}); the session stopped"
+    return code, detail
