@@ -203,13 +203,42 @@ def _zero_latency_ms(obs: Observer, after: float, t_cmd: float) -> float | None:
     return None
 
 
-def _guard_rc(known: set[int], timeout_s: float) -> int | None:
+def _orphans(known: set[int]) -> list[int]:
+    """Our children that we did not start (the guardian, re-parented to us once run died)."""
+    me, out = os.getpid(), []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and int(d.name) not in known:
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat[stat.rindex(")") + 2:].split()[1]) == me:
+                out.append(int(d.name))
+    return out
+
+
+def _guard_rc(known: set[int], timeout_s: float, out: dict[str, Any]) -> int | None:
+    """The guardian's exit status once it has ended (it gives up after 5 s without an
+    acknowledgement, so ``timeout_s`` is well past its longest run). If it is still running
+    then, what it was doing goes into ``out`` and it is killed."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         done = _reap(known)
         if done:
             return next(iter(done.values()))
         time.sleep(0.02)
+    alive = _orphans(known)
+    out["guard_still_running"] = []
+    for pid in alive:
+        info: dict[str, str] = {}
+        for name in ("cmdline", "wchan", "status"):
+            try:
+                info[name] = (Path("/proc") / str(pid) / name).read_text()[:400]
+            except OSError:
+                pass
+        out["guard_still_running"].append(info)
+        os.kill(pid, signal.SIGKILL)
+    _reap(known)
     return None
 
 
@@ -285,7 +314,7 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
         out["torque_after_silence_nm"] = late[0][1] if late else None
         obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=EXIT, is_extended_id=False))
         obs.drain(time.monotonic() + 0.05)
-    out["guard_rc"] = _guard_rc(known, 10.0) if mode in ("guard", "clean") else None
+    out["guard_rc"] = (_guard_rc(known, 20.0, out) if mode in ("guard", "clean") else None)
     text = log.read_text().replace("\r", "\n")  # run's status line ends in \r, not \n
     out["log"] = [ln[ln.index("guard:"):] if "guard:" in ln else ln
                   for ln in text.splitlines() if "guard:" in ln or ln.startswith("warning:")]

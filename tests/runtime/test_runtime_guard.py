@@ -318,8 +318,8 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
         # a torque was applied when killed: above the 0.1 N m the guardian counts as zero (the
         # peer kills once it has seen > 1 N m, but the torque moves on in the ms before)
         assert abs(r["last_command_torque_nm"]) > 0.15, r
-        assert r["guard_rc"] == EXIT_TRIPPED, r
-        assert any("acknowledged" in ln for ln in r["log"]), r
+        assert any("acknowledged" in ln for ln in r["log"]), json.dumps(r)
+        assert r["guard_rc"] == EXIT_TRIPPED, json.dumps(r)
 
 
 @pytest.mark.slow
@@ -327,7 +327,9 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
 def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -> None:
     (r,) = _peer(tmp_path, "none", 1, attempts=3)[-1:]
     assert r["exit_frames"] == 0 and r["silence_s"] > 0.2, r
-    assert abs(r["last_command_torque_nm"]) > 0.3
+    # a torque was applied when killed (the peer kills once it has seen > 1 N m; the torque
+    # moves on in the ms before the kill lands, on a loaded machine by more than 1 N m)
+    assert abs(r["last_command_torque_nm"]) > 0.15, r
     # the documented hazard: after 0.2 s of silence the unit still applies the last command
     assert r["torque_after_silence_nm"] == pytest.approx(r["last_command_torque_nm"], abs=0.02)
     assert any("NOTHING stops the motor" in ln for ln in r["log"])
