@@ -92,8 +92,7 @@ Buses and drivers (``exo_codmp.hw.bus``, ``exo_codmp.hw.drivers``)
           # raises DriverStateError before enter_motor_mode, CommandRangeError, BusError
       .command_torque(now_s, tau_ff_nm) -> bool   # command() with p = v = kp = kd = 0: the
           # same frame and counters, the fixed fields encoded once (the runtime's hot path)
-      .latest -> tuple | None          # the last reply as a plain tuple (state is built from
-                                       # it on first read)
+      .latest -> ActuatorState | None  # the last reply, read by name (state: the same)
       .state -> ActuatorState | None   # motor_id, p_rad, v_rad_s, tau_nm, temperature_c,
                                        # bus_voltage_v, error_code, error_name, rx_time_s,
                                        # latency_s
@@ -103,8 +102,8 @@ Buses and drivers (``exo_codmp.hw.bus``, ``exo_codmp.hw.drivers``)
       .drain_events() -> list[HwEvent]
     SensorDriver(node, profile, *, max_events=256)
       .state -> SensorState | None (values, flags, counter, rx_time_s)
-      .latest -> (values tuple, flags, counter, rx_time_s) | None ; .value_names
-      .value_index(name) -> int        # position of a signal in latest[0]
+      .latest -> SensorSample | None (values tuple, flags, counter, rx_time_s) ; .value_names
+      .value_index(name) -> int        # position of a signal in latest.values
       .is_stale(now_s, timeout_s) -> bool ; .counters: SensorCounters ; .drain_events()
 
 Events (``HwEvent(kind: EventKind, t_s, source, detail, code=None)``) are queued and read in
@@ -165,6 +164,7 @@ from exo_codmp.hw.drivers import (
     HwEvent,
     SensorCounters,
     SensorDriver,
+    SensorSample,
     SensorState,
 )
 from exo_codmp.hw.profiles import (
@@ -205,6 +205,7 @@ __all__ = [
     "SensorDriver",
     "SensorProfile",
     "SensorReading",
+    "SensorSample",
     "SensorState",
     "SignalSpec",
     "SpecialCommand",

@@ -14,6 +14,7 @@ import math
 from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import can
 from mypy_extensions import mypyc_attr
@@ -45,6 +46,7 @@ __all__ = [
     "HwEvent",
     "SensorCounters",
     "SensorDriver",
+    "SensorSample",
     "SensorState",
 ]
 
@@ -60,12 +62,11 @@ class DriverStateError(ExoCodmpError, RuntimeError):
     """A driver call that its state forbids (e.g. a command before enter_motor_mode)."""
 
 
-@dataclass(frozen=True)
-class ActuatorState:
+class ActuatorState(NamedTuple):
     """Latest reply of an actuator, SI, exoskeleton sign convention, output shaft.
 
     ``rx_time_s`` is when it was received (caller's time base); ``latency_s`` the time from
-    the matching send to this reply (``None`` for an unsolicited reply).
+    the matching send to this reply (``None`` for an unsolicited reply). Read it by name.
     """
 
     motor_id: int
@@ -150,12 +151,8 @@ class ActuatorDriver:
             raise InputError("must be > 0", key="reply_timeout_s")
         self.name = f"{profile.name}#{self.motor_id}"
         self.counters = ActuatorCounters()
-        #: the latest reply as a tuple in :class:`ActuatorState`'s field order (None: no
-        #: reply yet); :attr:`state` is the same as an object, built when asked for
-        self.latest: tuple[int, float, float, float, float | None, float | None,
-                           int | None, str | None, float, float | None] | None = None
-        self._state: ActuatorState | None = None
-        self._state_src: object = None
+        #: the latest reply (None: no reply yet)
+        self.latest: ActuatorState | None = None
         self.motor_mode = False
         self.error_code: int | None = None
         self.over_temperature = False
@@ -176,16 +173,8 @@ class ActuatorDriver:
     @property
     def state(self) -> ActuatorState | None:
         """Latest reply (SI, exoskeleton convention) with its receive time; None before the
-        first."""
-        rec = self.latest
-        if rec is None:
-            return None
-        # compared and kept as self.latest itself: the narrowed local ``rec`` may be a copy
-        # (the compiled core unpacks a fixed-size tuple), which would defeat the cache
-        if self._state_src is not self.latest:
-            self._state = ActuatorState(*rec)
-            self._state_src = self.latest
-        return self._state
+        first (the same object as :attr:`latest`)."""
+        return self.latest
 
     # -- FrameHandler --------------------------------------------------------------
     def arbitration_ids(self) -> Iterable[tuple[int, bool]]:
@@ -224,7 +213,7 @@ class ActuatorDriver:
         else:
             c.unsolicited_replies += 1
         c.replies += 1
-        self.latest = (*rep, now_s, latency)
+        self.latest = ActuatorState(*rep, now_s, latency)
         error_code = rep[6]
         if error_code is not None:
             if error_code != (self.error_code or 0):
@@ -393,7 +382,7 @@ class ActuatorDriver:
         rec = self.latest
         if rec is None:
             return True
-        ref = max(rec[8], self._blackout_until)
+        ref = max(rec.rx_time_s, self._blackout_until)
         return now_s - ref > timeout_s
 
     def update(self, now_s: float) -> None:
@@ -406,9 +395,19 @@ class ActuatorDriver:
             return self._events.drain()
 
 
+class SensorSample(NamedTuple):
+    """Latest valid frame of a sensor: SI ``values`` in the driver's ``value_names`` order,
+    status ``flags``, rolling ``counter`` (None: the profile has none), receive time."""
+
+    values: tuple[float, ...]
+    flags: frozenset[str]
+    counter: int | None
+    rx_time_s: float
+
+
 @dataclass(frozen=True)
 class SensorState:
-    """Latest frame of a sensor: SI values by name, status flags set, rolling counter."""
+    """A sensor's latest frame with its values by name (built when asked for)."""
 
     values: Mapping[str, float]
     flags: frozenset[str]
@@ -433,10 +432,9 @@ class SensorDriver:
         self.profile = profile
         self.name = profile.name
         self.counters = SensorCounters()
-        #: the latest valid frame as ``(values, flags, counter, rx_time_s)``, ``values`` a
-        #: tuple in :attr:`value_names` order (None: none yet); :attr:`state` is the same
-        #: as an object, built when asked for
-        self.latest: tuple[tuple[float, ...], frozenset[str], int | None, float] | None = None
+        #: the latest valid frame, ``values`` in :attr:`value_names` order (None: none yet);
+        #: :attr:`state` is the same with the values by name, built when asked for
+        self.latest: SensorSample | None = None
         self._state: SensorState | None = None
         self._state_src: object = None
         self._events = _EventQueue(max_events)
@@ -444,7 +442,7 @@ class SensorDriver:
                              if profile.counter_signal is not None else 0)
         plan = _plan(profile, _SensorPlan)
         self._decode = plan.decode
-        #: names of the entries of ``latest[0]`` (every signal but the counter)
+        #: names of the entries of ``latest.values`` (every signal but the counter)
         self.value_names: tuple[str, ...] = plan.value_names
         node.add(self)
 
@@ -456,13 +454,13 @@ class SensorDriver:
         if rec is None:
             return None
         if self._state_src is not self.latest:  # self.latest itself: see ActuatorDriver.state
-            self._state = SensorState(dict(zip(self.value_names, rec[0], strict=True)),
-                                      rec[1], rec[2], rec[3])
+            self._state = SensorState(dict(zip(self.value_names, rec.values, strict=True)),
+                                      rec.flags, rec.counter, rec.rx_time_s)
             self._state_src = self.latest
         return self._state
 
     def value_index(self, name: str) -> int:
-        """Position of signal ``name`` in ``latest[0]`` (InputError if the profile has no
+        """Position of signal ``name`` in ``latest.values`` (InputError if the profile has no
         such value signal)."""
         try:
             return self.value_names.index(name)
@@ -486,15 +484,15 @@ class SensorDriver:
             return
         prev = self.latest
         c = self.counters
-        if counter is not None and prev is not None and prev[2] is not None:
-            gap = (counter - prev[2] - 1) % self._counter_mod
+        if counter is not None and prev is not None and prev.counter is not None:
+            gap = (counter - prev.counter - 1) % self._counter_mod
             if gap:
                 c.counter_gaps += 1
                 c.lost_frames += gap
                 self._events.put(HwEvent(EventKind.COUNTER_GAP, now_s, self.name,
                                          f"{gap} frame(s) lost", code=gap))
         if flags:
-            old = prev[1] if prev is not None else frozenset()
+            old = prev.flags if prev is not None else frozenset()
             if flags != old:
                 for flag in sorted(flags - old):
                     self._events.put(HwEvent(EventKind.SENSOR_FLAG, now_s, self.name, flag))
@@ -502,12 +500,12 @@ class SensorDriver:
             for flag in flags:
                 counts[flag] = counts.get(flag, 0) + 1
         c.frames += 1
-        self.latest = (values, flags, counter, now_s)
+        self.latest = SensorSample(values, flags, counter, now_s)
 
     def is_stale(self, now_s: float, timeout_s: float) -> bool:
         """True when no valid frame arrived within ``timeout_s`` before ``now_s``."""
         rec = self.latest
-        return rec is None or now_s - rec[3] > timeout_s
+        return rec is None or now_s - rec.rx_time_s > timeout_s
 
     def drain_events(self) -> list[HwEvent]:
         with self.node._lock:

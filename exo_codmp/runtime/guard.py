@@ -265,12 +265,14 @@ class BusGuardian:
                 self.say(f"receive failed: {err}")
             for i in list(pending):
                 rec = self.drivers[i].latest
-                if rec is not None and rec[8] > t_first and abs(rec[3]) <= limits[i]:
+                if rec is not None and rec.rx_time_s > t_first and abs(rec.tau_nm) <= limits[i]:
                     del pending[i]
                     last = self.taps[i].watch.last_command_s
-                    self.say(f"{self.taps[i].name} acknowledged: reply torque {rec[3]:+.3f} N m "
-                             f"{(rec[8] - t_first) * 1e3:.1f} ms after the first exit frame, "
-                             f"{(rec[8] - last) * 1e3:.1f} ms after the last command")
+                    rx = rec.rx_time_s
+                    self.say(f"{self.taps[i].name} acknowledged: reply torque "
+                             f"{rec.tau_nm:+.3f} N m {(rx - t_first) * 1e3:.1f} ms after the "
+                             f"first exit frame, {(rx - last) * 1e3:.1f} ms after the last "
+                             "command")
         if pending:
             names = ", ".join(self.taps[i].name for i in pending)
             self.say(f"NOT acknowledged after {GIVE_UP_S:g} s: {names}")

@@ -4,7 +4,6 @@ buses (send raising, recv raising, error frames, bus-off)."""
 
 from __future__ import annotations
 
-import dataclasses
 import errno
 import math
 from dataclasses import replace
@@ -408,9 +407,9 @@ def test_state_objects_follow_the_latest_frame(vpair: tuple[can.BusABC, can.BusA
         node.poll(0.01 * k)
         st = act.state
         assert st is act.state  # built once per frame
-        assert st is not None and (st.p_rad, st.rx_time_s) == (act.latest[1], 0.01 * k)
+        assert st is not None and (st.p_rad, st.rx_time_s) == (act.latest.p_rad, 0.01 * k)
         assert st.p_rad == pytest.approx(0.1 * k, abs=1e-3) and st.temperature_c == 35.0
-        assert tuple(dataclasses.astuple(st)) == act.latest
+        assert st is act.latest
         s = tq.state
         assert s is not None and s.values == {"torque_nm": pytest.approx(0.5 * k, abs=0.01),
                                               "status": float(k == 2)}

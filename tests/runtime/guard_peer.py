@@ -253,6 +253,7 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
     known.add(run.pid)
     kill_after = 2.0 + rng.uniform(0.0, 1.0)  # past the 1 s soft start: mid-stride
     out: dict[str, Any] = {"mode": mode, "live_trip": False}
+    t_kill = math.inf
     end = time.monotonic() + 40.0
     while True:
         obs.drain(time.monotonic() + 0.01)
@@ -280,11 +281,16 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
         out["run_rc"] = run.wait(timeout=10)
         obs.drain(time.monotonic() + 0.3)
     else:
+        t_kill = time.time()  # CLOCK_REALTIME, the observer's frame stamps' clock
         os.kill(run.pid, signal.SIGKILL)
         run.wait()
         obs.drain(time.monotonic() + 0.3)
     cmds = obs.commands()
     exits = _exits(obs)
+    if mode != "clean" and not out["live_trip"] and exits and exits[0]["t"] < t_kill:
+        # the guardian stopped a stall of the live controller just before the kill landed
+        # (run, still alive, then reaped it): a live trip too
+        out["live_trip"] = True
     out["commands"] = len(cmds)
     out["exit_frames"] = len(exits)
     # the first exit frame of the session: how long the command frames had stopped
