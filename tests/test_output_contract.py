@@ -333,8 +333,7 @@ def test_record_refuses_a_folder_that_is_not_a_dataset_and_keeps_the_file(
 def test_record_appends_and_never_rewrites_earlier_trials(
     world: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from exo_codmp.dataset import load_dataset
-    from exo_codmp.runtime.recorder import append_recorded_trial
+    from exo_codmp.dataset import NewTrial, append_trial, load_dataset
 
     ds = _recorded_dataset(tmp_path / "study", world["ds"])
     before = snapshot(ds)
@@ -343,8 +342,8 @@ def test_record_appends_and_never_rewrites_earlier_trials(
     assert snapshot(ds) == before
     # what record does once samples arrived: one more trial, earlier bytes untouched
     first = load_dataset(ds).read_trial(1, 1)
-    append_recorded_trial(ds, dict(first.columns), pair=1, trial=2, yaw0_deg=first.yaw0_deg,
-                          session={"samples": 1})
+    append_trial(ds, NewTrial(pair=1, trial=2, columns=dict(first.columns),
+                              yaw0_deg=first.yaw0_deg))
     after = snapshot(ds)
     for name, data in before.items():
         if name != "dataset.toml":

@@ -1,20 +1,16 @@
-"""Record a session into preallocated buffers; write it at the end as a dataset `fit` reads.
+"""Record a session into preallocated buffers, as the columns of a dataset `fit` reads.
 
 The recorder keeps named float64 columns in preallocated blocks (one block of
 ``block_rows`` rows is allocated up front, another only when it fills: one allocation per
 minute at 1 kHz by default, none per tick). :meth:`SessionRecorder.append` copies one row
-from a vector the caller fills in place.
-
-At the end of a session :func:`write_session` writes, atomically (the folder is built beside
-its destination and swapped in), a dataset folder in format ``exo-codmp/three-legged`` v1 (the
-dataset engineer's :func:`exo_codmp.dataset.write_dataset`) plus ``session.json`` with the loop
-statistics, faults and configuration. For an exoskeleton session the "pair" is the wearer
-(P1: the measured knee, the foot-sensor heel strikes) and the controller (P2: the knee
-reference it commanded, cycles at the same heel strikes), coupled by the cuff force
-(``force_sagittal_n`` = interaction torque / lever arm), so ``exo-codmp fit`` can fit it like a
-dyad trial. Every other column (commanded torque, phase, safety state...) is kept in the CSV
-and ignored by the reader. :func:`append_recorded_trial` adds a trial to an existing dataset
-(acquisition, ``exo-codmp record``).
+from a vector the caller fills in place. The rows reach the disk while the session runs
+through :mod:`exo_codmp.runtime.stream` (a dataset folder in format
+``exo-codmp/three-legged`` 1.1 plus ``session.json``, :func:`session_json_text`). For an
+exoskeleton session the "pair" is the wearer (P1: the measured knee, the foot-sensor heel
+strikes) and the controller (P2: the knee reference it commanded, cycles at the same heel
+strikes), coupled by the cuff force (``force_sagittal_n`` = interaction torque / lever arm),
+so ``exo-codmp fit`` can fit it like a dyad trial. Every other column (commanded torque,
+phase, safety state...) is kept in the CSV and ignored by the reader.
 """
 
 from __future__ import annotations
@@ -28,11 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from exo_codmp._atomic import atomic_write_text
 from exo_codmp.errors import InputError
-from exo_codmp.output_contract import OutputClaim, as_claim, output_dir
 
-__all__ = ["SessionRecorder", "append_recorded_trial", "write_session"]
+__all__ = ["SessionRecorder", "session_json_text"]
 
 
 class SessionRecorder:
@@ -160,74 +154,3 @@ def _clean_json(obj: Any) -> Any:
 def session_json_text(session: Mapping[str, Any]) -> str:
     """``session`` as indented JSON, non-finite floats as null."""
     return json.dumps(_clean_json(session), indent=2, default=_json_default) + "\n"
-
-
-def write_session(
-    out_dir: str | Path | OutputClaim,
-    columns: Mapping[str, Any],
-    *,
-    session: Mapping[str, Any],
-    name: str = "exo-codmp session",
-    participants: Sequence[Mapping[str, Any]] | None = None,
-    pair: int = 1,
-    trial: int = 1,
-    comments: Sequence[str] = (),
-) -> Path:
-    """Write a recorded session as a one-trial dataset folder plus ``session.json``.
-
-    Parameters
-    ----------
-    out_dir:
-        The folder to create, or a claim of it (the output contract, ``docs/outputs.md``;
-        a path is claimed as command ``session``).
-    columns:
-        ``{name: (n,) array}``; must contain what the dataset format needs (``time_s``,
-        ``knee_p1_deg``, ``knee_p2_deg``, gait events per participant, optionally a force).
-    session:
-        JSON-able statistics, faults and configuration for ``session.json``.
-    participants:
-        Participant mappings for ``dataset.toml`` (default: P1 "wearer", P2 "controller",
-        both tied leg "R").
-
-    Returns
-    -------
-    Path
-        ``out_dir``.
-    """
-    from exo_codmp.dataset import NewTrial, write_dataset
-
-    parts = list(participants) if participants is not None else [
-        {"id": "wearer", "pair": pair, "role": "P1", "tied_leg": "R"},
-        {"id": "controller", "pair": pair, "role": "P2", "tied_leg": "R"},
-    ]
-    trial_obj = NewTrial(pair=pair, trial=trial, columns=dict(columns),
-                         comments=tuple(comments))
-    claim = as_claim(out_dir, command="session")
-    with output_dir(claim) as tmp:
-        write_dataset(tmp, name=name, participants=parts, trials=[trial_obj])
-        (tmp / "session.json").write_text(session_json_text(session), encoding="utf-8")
-    return claim.path
-
-
-def append_recorded_trial(
-    dataset_dir: str | Path,
-    columns: Mapping[str, Any],
-    *,
-    pair: int,
-    trial: int,
-    yaw0_deg: float | None = None,
-    session: Mapping[str, Any] | None = None,
-    comments: Sequence[str] = (),
-) -> Path:
-    """Append one recorded trial to an existing dataset; return the trial CSV's path.
-
-    ``session``, if given, is written beside the CSV as ``pair{K}_trial{N}.session.json``.
-    """
-    from exo_codmp.dataset import NewTrial, append_trial
-
-    entry = append_trial(dataset_dir, NewTrial(pair=pair, trial=trial, columns=dict(columns),
-                                               yaw0_deg=yaw0_deg, comments=tuple(comments)))
-    csv_path = Path(dataset_dir) / entry.file
-    if session is not None:
-        atomic_write_text(csv_path.with_suffix(".session.json"), session_json_text(session))
-    return csv_path

@@ -16,11 +16,10 @@ import pytest
 from exo_codmp.cli import main
 from exo_codmp.cli.exit_codes import ExitCode
 from exo_codmp.cli.record import _Progress, record_trial
-from exo_codmp.dataset import load_dataset, write_dataset
+from exo_codmp.dataset import NewTrial, append_trial, load_dataset, write_dataset
 from exo_codmp.hw import CanNode
 from exo_codmp.runtime.acquisition import RigConfig, RigRecorder, load_rig_config
 from exo_codmp.runtime.clock import LockstepClock
-from exo_codmp.runtime.recorder import append_recorded_trial
 from sim_bench.netns import netns_available, netns_command
 from sim_bench.rig import RigStreamer
 from sim_bench.synth import SynthConfig, write_synth
@@ -69,8 +68,7 @@ def test_lockstep_recording_matches_the_streamed_trial(source: Path, tmp_path: P
     assert "inf" not in progress.getvalue()
     assert f"recording: {rec.duration_s:7.2f} s  {rec.samples} samples" in progress.getvalue()
     target = _empty_target(source, tmp_path / "rec")
-    append_recorded_trial(target, cols, pair=1, trial=1, yaw0_deg=raw.yaw0_deg,
-                          session={"samples": rec.samples})
+    append_trial(target, NewTrial(pair=1, trial=1, columns=cols, yaw0_deg=raw.yaw0_deg))
     back = load_dataset(target).read_trial(1, 1)
     t = back.columns["time_s"]
     assert abs(t[-1] - raw.t_s[-1] + raw.t_s[0]) < 0.01  # the whole trial
@@ -97,8 +95,6 @@ def test_lockstep_recording_matches_the_streamed_trial(source: Path, tmp_path: P
         ha, hb = a.heel_strikes_s[role] - raw.t_s[0], b.heel_strikes_s[role]
         assert len(ha) == len(hb) and len(ha) >= 3
         np.testing.assert_allclose(hb, ha, atol=0.02)
-    sess = (target / "pair1_trial1.session.json").read_text()
-    assert '"samples"' in sess
 
 
 def test_rig_config_errors_name_file_and_key(tmp_path: Path) -> None:
@@ -129,7 +125,8 @@ def test_record_against_sim_rig_over_udp_multicast(source: Path, tmp_path: Path)
     target = _empty_target(source, tmp_path / "rec")
     # an earlier trial: record appends trial 1 and never rewrites trial 2's file
     earlier = load_dataset(source).read_trial(1, 1)
-    append_recorded_trial(target, earlier.columns, pair=1, trial=2, yaw0_deg=earlier.yaw0_deg)
+    append_trial(target, NewTrial(pair=1, trial=2, columns=dict(earlier.columns),
+                                  yaw0_deg=earlier.yaw0_deg))
     t2 = target / "pair1_trial2.csv"
     st2, bytes2 = t2.stat(), t2.read_bytes()
     cfg = tmp_path / "rig.toml"

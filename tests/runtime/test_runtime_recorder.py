@@ -9,9 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from exo_codmp.dataset import load_dataset
+from exo_codmp.dataset import NewTrial, load_dataset, write_dataset
 from exo_codmp.errors import InputError
-from exo_codmp.runtime.recorder import SessionRecorder, append_recorded_trial, write_session
+from exo_codmp.runtime.recorder import SessionRecorder, session_json_text
 
 
 def test_rows_cross_blocks_without_loss() -> None:
@@ -70,40 +70,27 @@ def _session_columns(n: int = 8000, fs: float = 1000.0) -> dict[str, np.ndarray]
     }
 
 
-def test_written_session_reads_back_as_a_dataset(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_session_json_writes_non_finite_numbers_as_null() -> None:
+    meta = json.loads(session_json_text({"ticks": 8000, "worst": math.nan, "best": -math.inf,
+                                         "faults": [{"reason": "x", "t_s": 1.0}],
+                                         "arr": np.array([1.0, np.nan])}))
+    assert meta["ticks"] == 8000 and meta["worst"] is None and meta["best"] is None
+    assert meta["faults"] == [{"reason": "x", "t_s": 1.0}] and meta["arr"] == [1.0, None]
+
+
+def test_recorded_columns_read_back_as_a_dataset(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The recorder's session layout (P1 wearer, P2 controller, heel strikes) is a dataset
+    the offline pipeline cycles."""
     cols = _session_columns()
-    out = write_session(tmp_path / "sess", cols, session={"ticks": 8000, "worst": math.nan,
-                                                         "faults": [{"reason": "x", "t_s": 1.0}]})
+    parts = [{"id": "wearer", "pair": 1, "role": "P1", "tied_leg": "R"},
+             {"id": "controller", "pair": 1, "role": "P2", "tied_leg": "R"}]
+    out = tmp_path / "sess"
+    write_dataset(out, name="session", participants=parts,
+                  trials=[NewTrial(pair=1, trial=1, columns=cols)])
     ds = load_dataset(out)
-    assert [(t.pair, t.trial) for t in ds.trials] == [(1, 1)]
     raw = ds.read_trial(1, 1)
     np.testing.assert_allclose(raw.columns["knee_p1_deg"], cols["knee_p1_deg"], rtol=1e-9)
     np.testing.assert_allclose(raw.columns["tau_cmd_nm"], cols["tau_cmd_nm"], atol=1e-9)
     proc = ds.process_trial(1, 1)
     assert len(proc.cycles["P1"]) == 7 and len(proc.cycles["P2"]) == 7
     np.testing.assert_allclose(proc.heel_strikes_s["P1"], np.arange(8.0), atol=1e-9)
-    meta = json.loads((out / "session.json").read_text())
-    assert meta["ticks"] == 8000 and meta["worst"] is None
-    assert meta["faults"] == [{"reason": "x", "t_s": 1.0}]
-
-
-def test_failed_write_leaves_the_old_session(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    out = write_session(tmp_path / "sess", _session_columns(), session={"v": 1})
-    bad = _session_columns()
-    del bad["knee_p2_deg"]
-    with pytest.raises(InputError):
-        write_session(out, bad, session={"v": 2})
-    assert json.loads((out / "session.json").read_text()) == {"v": 1}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["sess"]
-
-
-def test_append_recorded_trial(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    out = write_session(tmp_path / "ds", _session_columns(), session={})
-    path = append_recorded_trial(out, _session_columns(4000), pair=1, trial=2,
-                                 session={"frames": 3})
-    ds = load_dataset(out)
-    assert [(t.pair, t.trial) for t in ds.trials] == [(1, 1), (1, 2)]
-    assert path.exists() and json.loads(path.with_suffix(".session.json").read_text()) == {
-        "frames": 3}
-    with pytest.raises(InputError):
-        append_recorded_trial(out, _session_columns(4000), pair=1, trial=2)
