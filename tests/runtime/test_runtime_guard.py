@@ -308,7 +308,7 @@ GAP_TOLERANCE_MS = 0.3
 @pytest.mark.slow
 @pytest.mark.netns
 def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Path) -> None:
-    recs = _peer(tmp_path, "guard", 1, attempts=8)
+    recs = _peer(tmp_path, "guard", 1, attempts=12)
     for r in recs:  # every stop, of a killed controller or of one that stalled > 3 periods
         assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
     kills = [r for r in recs if not r["live_trip"]]
