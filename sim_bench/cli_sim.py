@@ -50,31 +50,44 @@ _PENDULUM_LENGTH_M = 0.3
 def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p = subparsers.add_parser(
         "sim", help="emulated actuator, rig sensors or the whole bench on a CAN bus",
-        description="Put emulated devices on a CAN bus (python-can interfaces virtual, "
-        "udp_multicast inside a private network namespace only, socketcan).")
+        description="Put emulated devices on a CAN bus for any CAN client: one actuator, "
+        "the rig's sensors replaying a trial, or the whole bench of a scenario. Buses: "
+        "python-can virtual, udp_multicast (refused with one line, exit status 2, unless the "
+        "network namespace has no interface but loopback, e.g. under unshare -n) or "
+        "socketcan. Exit status: 0 ran to the end, 130/143 stopped cleanly on SIGINT/SIGTERM, "
+        "2 a bad argument.")
     sub = p.add_subparsers(dest="sim_command", metavar="DEVICE")
     sub.required = True
 
     a = sub.add_parser("actuator", help="one emulated MIT-mode actuator",
-                       description="One emulated actuator answering every frame addressed "
-                       "to it, with the firmware's impedance law, watchdog and blackout.")
-    a.add_argument("--profile", required=True, help="actuator profile name or .toml path")
+                       description="One emulated MIT-mode actuator in real time answering "
+                       "every frame addressed to it, with the firmware's impedance law, "
+                       "command watchdog and blackout, driving an unloaded output (rotor and "
+                       "gearbox inertia, friction) or a pendulum. It asks for SCHED_FIFO "
+                       "priority 40 (below the controller's 50) when allowed.")
+    a.add_argument("--profile", required=True, metavar="P",
+                   help="actuator profile name or .toml path")
     _bus_args(a)
-    a.add_argument("--motor-id", type=int, default=None, help="CAN motor id (profile default)")
+    a.add_argument("--motor-id", type=int, default=None, metavar="N",
+                   help="CAN motor id (default: the profile's default id)")
     a.add_argument("--load", choices=("none", "pendulum"), default="none",
                    help="unloaded output (rotor+gearbox inertia, friction) or a "
-                   f"{_PENDULUM_MASS_KG:g} kg, {_PENDULUM_LENGTH_M:g} m pendulum")
-    a.add_argument("--duration", type=float, default=None, dest="duration_s",
+                   f"{_PENDULUM_MASS_KG:g} kg, {_PENDULUM_LENGTH_M:g} m pendulum (default: none)")
+    a.add_argument("--duration", type=float, default=None, dest="duration_s", metavar="S",
                    help="seconds to run (default: until SIGINT/SIGTERM)")
     _firmware_timeout_arg(a)
     a.set_defaults(func=run_actuator)
 
     r = sub.add_parser("rig", help="stream a three-legged trial as the rig's sensors",
-                       description="Stream a dataset trial (exo_codmp.dataset format) as the "
-                       "rig's load cell, IMU yaw, knee encoders and smart shoes.")
-    r.add_argument("--dataset", required=True, help="dataset folder (or its dataset.toml)")
-    r.add_argument("--pair", type=int, required=True)
-    r.add_argument("--trial", type=int, required=True)
+                       description="Stream a recorded or synthetic trial of a dataset "
+                       "(docs/dataset-format.md) onto the bus as the rig's load cell, IMU yaw, "
+                       "knee encoders and smart shoes, at their real rates or as fast as "
+                       "possible, for exo-codmp record or any CAN client; it stops at the "
+                       "trial's end.")
+    r.add_argument("--dataset", required=True, metavar="DATASET",
+                   help="dataset folder (or its dataset.toml)")
+    r.add_argument("--pair", type=int, required=True, metavar="K", help="pair of the trial")
+    r.add_argument("--trial", type=int, required=True, metavar="N", help="trial number")
     _bus_args(r)
     mode = r.add_mutually_exclusive_group()
     mode.add_argument("--realtime", dest="realtime", action="store_true", default=True,
@@ -84,15 +97,22 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     r.set_defaults(func=run_rig)
 
     g = sub.add_parser("leg", help="the whole bench of a scenario, in real time",
-                       description="Run a bench scenario (plant, walker, actuator, sensors, "
-                       "faults) in real time for a controller in another process.")
-    g.add_argument("scenario", nargs="?", default="nominal", help="scenario name or .toml")
+                       description="Run the whole bench of a scenario (leg plant, walker, "
+                       "emulated actuator and sensors, injected faults) in real time for a "
+                       "controller in another process, e.g. exo-codmp run with the same bus "
+                       "and channel; it ends after the scenario's duration or --duration. It "
+                       "asks for SCHED_FIFO priority 40 (below the controller's 50) when "
+                       "allowed and prints its own stalls (gaps > 5 ms between steps).")
+    g.add_argument("scenario", nargs="?", default="nominal", metavar="SCENARIO",
+                   help="bundled scenario name or a scenario TOML (default: nominal)")
     _bus_args(g)
-    g.add_argument("--duration", type=float, default=None, dest="duration_s")
-    g.add_argument("--seed", type=int, default=None)
+    g.add_argument("--duration", type=float, default=None, dest="duration_s", metavar="S",
+                   help="seconds to run (default: the scenario's duration)")
+    g.add_argument("--seed", type=int, default=None,
+                   help="random seed of the scenario (default: the scenario's own)")
     g.add_argument("--stalls-out", default=None, metavar="FILE",
                    help="write the emulator's own stalls (gaps > 5 ms between steps, with "
-                   "their monotonic times) to FILE as JSON")
+                   "their monotonic times) to FILE as JSON (default: not written)")
     _firmware_timeout_arg(g)
     g.set_defaults(func=run_leg)
 
@@ -112,8 +132,13 @@ def _check_firmware_timeout(value: float | None) -> None:
 
 def _bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--interface", required=True, choices=("virtual", "udp_multicast",
-                                                          "socketcan"))
-    p.add_argument("--channel", required=True, help="virtual channel, multicast group or vcan")
+                                                          "socketcan"),
+                   help="python-can interface: virtual (python-can's bus inside one process), "
+                   "udp_multicast (only where the network namespace has no interface but "
+                   "loopback) or socketcan (a Linux CAN or vcan interface)")
+    p.add_argument("--channel", required=True,
+                   help="virtual channel name, multicast group address or socketcan "
+                   "interface (vcan0)")
 
 
 def _timeout_text(timeout_s: float) -> str:

@@ -25,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="dataset folder to write: absent, empty or an earlier synth output "
                    "(replaced atomically; docs/outputs.md)")
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.add_argument("--pairs", type=int, default=2, help="number of pairs (default 2)")
+    p.add_argument("--pairs", type=int, default=2, help="number of pairs, 1 to 9 (default 2)")
     p.add_argument("--trials", type=int, default=3, help="trials per pair (default 3)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--fs", type=float, default=100.0, dest="fs_hz",
@@ -48,22 +48,28 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    "walk's own tie force")
     g.add_argument("--force-source", choices=("tie", "independent"), default=None,
                    help="tie: the load cell measures this walk's tie; independent: the tie "
-                   "of an independent walk of the same pair (a force with no information)")
+                   "of an independent walk of the same pair, a force with no information "
+                   "(default: the --coupling setting's; tie except for control)")
     g.add_argument("--knee-compliance", type=float, default=None, metavar="DEG_PER_N",
-                   help="mean knee deflection per N of sagittal tie force (x U(0.6, 1.4) per "
-                   "person); 0 switches the pathway off")
+                   help="mean knee deflection in deg per N of sagittal tie force (x U(0.6, 1.4) "
+                   "per person); 0 switches the pathway off (default: the --coupling "
+                   "setting's; for default, each person's U(0.05, 0.12) deg/N)")
     g.add_argument("--no-knee-compliance", action="store_true", help="= --knee-compliance 0")
     g.add_argument("--entrainment", type=float, default=None, metavar="SCALE",
-                   help="scale of the force-driven phase and cadence adaptation (1 = default "
-                   "gains); 0 switches entrainment off")
+                   help="scale of the force-driven phase and cadence adaptation (1 = the "
+                   "generator's gains); 0 switches entrainment off (default: the --coupling "
+                   "setting's, 1 for default and informative)")
     g.add_argument("--no-entrainment", action="store_true", help="= --entrainment 0")
     g.add_argument("--rest-length", type=float, default=None, metavar="M",
-                   help="tie rest length across the 0.25 m gap (default 0.25; shorter = taut)")
+                   help="tie rest length in m across the 0.25 m gap, shorter = taut (default: the "
+                   "--coupling setting's, 0.25 for default, 0.20 for the others)")
     g.add_argument("--stride-cv", type=float, default=None, metavar="FRACTION",
-                   help="stride-to-stride cadence variability (default 0.015); 0: off")
+                   help="stride-to-stride cadence variability as a fraction, 0: off (default: "
+                   "the --coupling setting's, 0.015 for default, 0.03 for the others)")
     g.add_argument("--cadence-drift", type=float, default=None, metavar="FRACTION",
                    help="partner-dependent drift of the preferred cadence over a trial "
-                   "(each walker U(-1, 1) x FRACTION; default 0: off)")
+                   "(each walker U(-1, 1) x FRACTION; default: the --coupling setting's, 0 "
+                   "(off) for default, 0.03 for the others)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (per trial RMS sagittal force) on stdout")
     p.set_defaults(func=run)

@@ -34,35 +34,57 @@ ACTUATOR_COLUMNS = ("motor_id", "p_rad", "v_rad_s", "kp", "kd", "tau_ff_nm", "ta
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("can", help="CAN profiles: bus budget, log decoding",
-                              description=__doc__.splitlines()[0])
+    p = subparsers.add_parser(
+        "can", help="CAN profiles: bus budget, log decoding",
+        description="Work with the CAN profiles (the TOML files that describe an actuator's or "
+        "a sensor's frames, docs/can-profiles.md) without any hardware: list the profiles on "
+        "the search path, compute the bus load of a configuration against the bitrate, or "
+        "decode a python-can log into a CSV of SI values.")
     sub = p.add_subparsers(dest="can_command", metavar="CAN_COMMAND")
 
-    ls = sub.add_parser("list", help="list the actuator and sensor profiles found")
+    ls = sub.add_parser("list", help="list the actuator and sensor profiles found",
+                        description="List the actuator and sensor profiles on the search path "
+                        "(the bundled ones and those in the folders of EXO_CODMP_PROFILE_PATH): "
+                        "one line each with its name, its kind and the file it comes from.")
     ls.set_defaults(func=run_list)
 
-    b = sub.add_parser("budget", help="bus load of a configuration against the bitrate")
+    b = sub.add_parser(
+        "budget", help="bus load of a configuration against the bitrate",
+        description="The bus load of a configuration: one command and one reply per actuator "
+        "per control tick, plus each sensor at its rate, as a share of the bitrate, nominal "
+        "(no stuff bits) and worst case (maximum bit stuffing). A worst-case load above 70 % "
+        "prints a warning on stderr; the exit status stays 0 (the budget is advice) unless "
+        "--strict is given, then 1.")
     b.add_argument("--profile", action="append", required=True, metavar="P",
                    help="actuator profile name or path (repeat for several actuators; motor "
                         "ids count up from the profile's default id)")
     b.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
-                   help="actuator command rate (one command + one reply per tick), default 1000")
+                   help="actuator command rate in Hz (one command + one reply per tick; "
+                        "default 1000)")
     b.add_argument("--sensors", nargs="*", default=[], metavar="S[@HZ]",
-                   help="sensor profiles, optionally with a rate (default: the profile's)")
+                   help="sensor profiles, each optionally with its rate in Hz (default: no "
+                        "sensors; a sensor without @HZ at its profile's rate)")
     b.add_argument("--bitrate", type=int, default=None, metavar="B",
                    help="bus bitrate in bit/s (default: the first profile's)")
-    b.add_argument("--json", action="store_true", help="print one JSON object instead")
+    b.add_argument("--json", action="store_true",
+                   help="print one JSON object instead of the table")
     b.add_argument("--strict", action="store_true",
                    help="exit 1 (not 0) when the worst-case load exceeds 70 %%")
     b.set_defaults(func=run_budget)
 
-    d = sub.add_parser("decode", help="decode a python-can log into a CSV of SI values")
-    d.add_argument("file", type=Path, help="log file (.asc, .blf, .log, ...)")
-    d.add_argument("--profile", required=True, metavar="P", help="actuator profile")
+    d = sub.add_parser(
+        "decode", help="decode a python-can log into a CSV of SI values",
+        description="Decode a python-can log (.asc, .blf, .log, .csv, .trc: anything "
+        "python-can's LogReader reads) with an actuator profile and any sensor profiles into "
+        "a CSV of SI values, one row per frame: commands, replies, special frames, sensor "
+        "readings, and unknown or malformed frames named as such. A missing, unreadable or "
+        "empty log is a one-line error with exit status 2.")
+    d.add_argument("file", type=Path, metavar="FILE", help="log file (.asc, .blf, .log, ...)")
+    d.add_argument("--profile", required=True, metavar="P", help="actuator profile name or path")
     d.add_argument("--motor-id", type=int, action="append", default=None, metavar="N",
                    help="motor ids on the bus (default: the profile's default id)")
     d.add_argument("--sensor", action="append", default=[], metavar="S",
-                   help="sensor profile (repeatable)")
+                   help="sensor profile name or path (repeat for several; default: none)")
     d.add_argument("--out", type=Path, default=None, metavar="CSV",
                    help="output CSV (written atomically, docs/outputs.md; default: stdout)")
     d.add_argument("--force", action="store_true", help=FORCE_HELP)

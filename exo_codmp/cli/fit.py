@@ -30,14 +30,15 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--method", choices=("paper", "improved"), default="paper",
                    help="paper: Eqs. 2-17 as printed, with the interpretation choices of "
                    "docs/formulation.md where the paper is silent; improved: the measured "
-                   "variant with the learned, gated force coupling")
+                   "variant with the learned, gated force coupling (default: paper)")
     p.add_argument("--baseline", choices=("lwr", "global"), default=None,
                    help="regression of the baseline DMP (default: lwr for paper, global for "
                    "improved)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--learner", metavar="TOML", default=None,
                    help="LearnerConfig TOML file (fields of exo_codmp.dmp.LearnerConfig) "
-                   "replacing the method's learner; --method then picks the baseline")
+                   "replacing the method's learner; --method then picks the baseline (default: the "
+                   "method's own learner)")
     p.add_argument("--tune", action="store_true",
                    help="choose the method's gains by leave-one-pair-out cross-validation "
                    "(paper: Q, L, c; improved: force_ridge, force_memory_cycles), report the "

@@ -38,7 +38,8 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    help="also stop (sending nothing) once this process, our parent, has ended "
                    "with no command pending (default: not watched)")
     p.add_argument("--ready-fd", type=int, default=None, metavar="FD",
-                   help="write 'ready' to this file descriptor once listening (used by run)")
+                   help="write 'ready' to this file descriptor once listening (used by run; "
+                   "default: none)")
     p.set_defaults(func=run_guard)
 
 

@@ -30,10 +30,16 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p = subparsers.add_parser(
         "inspect",
         help="show what a three-legged dataset holds (channels, heel strikes, cycles, force)",
-        description=(__doc__ or "").split("\n\n")[0],
+        description="Show what a three-legged walking dataset holds, trial by trial: the "
+        "channels found, duration, sample rate, heel-strike times and gait cycles of each "
+        "participant, the RMS sagittal interaction force per gait cycle of P1 (after Eq. 1 and "
+        "the 10 Hz filter) and warnings (NaN runs, fewer than 2 cycles). Bad input exits with "
+        "status 2 and one line naming the file and line, column or key; --json prints the "
+        "same as one JSON object (docs/dataset-format.md).",
     )
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (holding dataset.toml)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object instead of the tables")
     p.add_argument("--fs", type=float, default=None, metavar="HZ",
                    help="resample rate [Hz] (default: the file's mean rate)")
     p.set_defaults(func=run)

@@ -39,7 +39,12 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "record",
         help="record a three-legged trial from the rig's CAN sensors into a dataset",
         description="Record the rig's knee encoders, load cell, IMU yaw and smart shoes "
-        "through the CAN drivers and append the trial to a dataset (format v1).",
+        "through the CAN drivers into a new trial of a dataset (format v1), streamed to disk "
+        "as it is taken (a crash loses at most the last second), until --duration, "
+        "the rig's silence or SIGINT/SIGTERM; then print the heel strikes and cycles found in "
+        "the trial. Earlier trials are never touched. Exit status: 0 recorded, 3 no frame "
+        "within --timeout (nothing written), 130/143 recorded and stopped on SIGINT/SIGTERM, "
+        "2 a bad argument, configuration or dataset.",
     )
     p.add_argument("--config", required=True, metavar="TOML", help="rig configuration")
     p.add_argument("--out", required=True, metavar="DATASET",
@@ -47,12 +52,14 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    "absent or empty folder becomes a new dataset; anything else is refused "
                    "(docs/outputs.md)")
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.add_argument("--pair", type=int, required=True, metavar="K")
-    p.add_argument("--trial", type=int, required=True, metavar="N")
+    p.add_argument("--pair", type=int, required=True, metavar="K",
+                   help="pair number of the trial (a pair of the dataset's [[participants]])")
+    p.add_argument("--trial", type=int, required=True, metavar="N",
+                   help="trial number (new for this pair)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop S seconds after the first frame (default: when the rig stops)")
     p.add_argument("--timeout", type=float, default=30.0, metavar="S",
-                   help="give up if no frame arrives within S seconds (default 30)")
+                   help="give up if no frame arrives within S seconds (default 30 s)")
     p.set_defaults(func=run)
 
 

@@ -43,16 +43,24 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p = subparsers.add_parser(
         "run",
         help="run the exoskeleton controller on a real bus (or --check the setup)",
-        description="Run the Co-DMP exoskeleton controller: CAN drivers, reference, tracking "
-        "QP and safety at the configured rate, until --duration or Ctrl-C.",
+        description="Run the Co-DMP exoskeleton controller: CAN drivers, knee reference, "
+        "tracking QP and safety at the configured rate (enable sequence, control loop, then "
+        "fade out and exit motor mode) until --duration or SIGINT/SIGTERM, with the bus "
+        "guardian (exo-codmp guard) started beside it unless [guard] enabled = false. With "
+        "--check it validates the configuration, loads the model and asks every configured "
+        "device for its state without enabling the motor. Exit status: 0 done, 2 a bad "
+        "argument or configuration, 3 enable failed, 4 a fault latched, 5 --check failed, "
+        "130/143 a clean stop on SIGINT/SIGTERM (docs/runtime.md).",
     )
-    p.add_argument("--config", required=True, metavar="TOML", help="runtime configuration")
+    p.add_argument("--config", required=True, metavar="TOML",
+                   help="runtime configuration (docs/runtime.md)")
     p.add_argument("--check", action="store_true",
                    help="validate the config and talk to the bus without enabling the motor")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")
     p.add_argument("--record", default=None, metavar="DIR",
-                   help="write the session (dataset format + session.json) to DIR")
+                   help="write the session (dataset format + session.json) to DIR (default: not "
+                   "recorded)")
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--listen", type=float, default=0.5, metavar="S",
                    help="--check: how long to listen to the bus (default 0.5 s)")

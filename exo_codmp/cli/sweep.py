@@ -34,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--learner", metavar="TOML", default=None,
                    help="LearnerConfig TOML file (fields of exo_codmp.dmp.LearnerConfig) "
-                   "replacing the method's learner; --method then picks the baseline")
+                   "replacing the method's learner; --method then picks the baseline (default: the "
+                   "method's own learner)")
     p.add_argument("--json", action="store_true", help="print the best point as JSON on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
