@@ -48,8 +48,9 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
         "fade out and exit motor mode) until --duration or SIGINT/SIGTERM, with the bus "
         "guardian (exo-codmp guard) started beside it unless [guard] enabled = false. With "
         "--check it validates the configuration, loads the model and asks every configured "
-        "device for its state without enabling the motor. Exit status: 0 done, 2 a bad "
-        "argument or configuration, 3 enable failed, 4 a fault latched, 5 --check failed, "
+        "device for its state without enabling the motor. Exit status: 0 done, 1 the bus "
+        "guardian stopped the actuator, 2 a bad argument or configuration, 3 enable failed, 4 "
+        "a fault latched, 5 --check failed, "
         "130/143 a clean stop on SIGINT/SIGTERM (docs/runtime.md).",
     )
     p.add_argument("--config", required=True, metavar="TOML",
