@@ -1,7 +1,8 @@
 """Emulated MIT-mode actuator firmware (Cheetah lineage, bgkatz/motorcontrol), driven by a profile.
 
-The emulator speaks through the same codec as the host drivers (``exo_codmp.hw.codec``:
-``parse_command`` for what it receives, ``make_reply`` for what it sends), so the profile's
+The emulator speaks through the same codec object as the host drivers
+(``exo_codmp.hw.codec.ActuatorCodec``: ``command_fields`` for what it receives, ``reply_data``
+for what it sends), so the profile's
 ids, field layout, float/uint convention, reply length, byte 6/7 meaning and axis direction are
 honoured byte for byte. Values inside the emulator are SI in the exoskeleton's joint convention
 (the codec applies ``wire = axis_direction * si``), so the host sees the profile's sign.
@@ -47,23 +48,11 @@ import can
 from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
-from exo_codmp.hw.codec import (
-    SPECIAL_PAYLOADS,
-    FrameError,
-    MotorCommand,
-    SpecialCommand,
-    SpecialKind,
-    command_id,
-    make_reply,
-    parse_command,
-    reply_id,
-    uint_encoder,
-)
-from exo_codmp.hw.profiles import COMMAND_LAYOUTS, ActuatorProfile
+from exo_codmp.hw.codec import ActuatorCodec, SpecialKind
+from exo_codmp.hw.profiles import ActuatorProfile
 from sim_bench.transports import message
 
-__all__ = ["FIRMWARE_DT_S", "ActuatorEmulator", "FastCodec", "FirmwareCounters",
-           "FirmwareParams"]
+__all__ = ["FIRMWARE_DT_S", "ActuatorEmulator", "FirmwareCounters", "FirmwareParams"]
 
 #: One firmware control-loop cycle (s): 40 kHz, as in bgkatz/motorcontrol.
 FIRMWARE_DT_S = 25e-6
@@ -104,112 +93,6 @@ class FirmwareParams:
                 raise InputError("must be > 0", key=name)
 
 
-class FastCodec:
-    """The device side of ``exo_codmp.hw.codec`` specialised for one profile.
-
-    ``decode`` / ``encode_reply`` give exactly what ``parse_command`` / ``make_reply`` give
-    (same ``float_to_uint``, same arithmetic; tested over every bundled profile), without the
-    per-call generality: the bench runs them for every frame at 1 kHz.
-    """
-
-    def __init__(self, profile: ActuatorProfile) -> None:
-        self.profile = profile
-        self._fields = []
-        pos = 64
-        for name, width in COMMAND_LAYOUTS[profile.command_layout]:
-            pos -= width
-            lo, hi = profile.field_range(name)
-            self._fields.append((name, pos, (1 << width) - 1, lo, hi - lo))
-        # (pos, top, lo, span) in the order p, v, kp, kd, t
-        by_name = {f[0]: f[1:] for f in self._fields}
-        self._p, self._v, self._kp, self._kd, self._t = (
-            by_name[n] for n in ("p", "v", "kp", "kd", "t"))
-        self._specials = {payload: kind for kind, payload in SPECIAL_PAYLOADS.items()}
-        self._d = profile.axis_direction
-        self._conv = conv = profile.float_convention
-        self._reply_id = reply_id(profile, profile.default_motor_id)
-        self._fixed_reply_id = profile.reply_id_mode == "fixed"
-        p = profile
-        # float_to_uint(x, *range, bits, conv) with the constants bound (uint_encoder)
-        self._enc_p = uint_encoder(*p.p_range_rad, 16, conv)
-        self._enc_v = uint_encoder(*p.v_range_rad_s, 12, conv)
-        self._current = p.current_range_a is not None
-        self._amps_div = p.torque_constant_nm_per_a * p.gear_ratio
-        self._enc_t = uint_encoder(*(p.current_range_a if p.current_range_a is not None
-                                     else p.t_range_nm), 12, conv)
-        self._dlc = p.reply_dlc
-        self._temperature = p.byte6 == "temperature"
-        self._offset40 = 40.0 if p.temperature == "offset40" else 0.0
-        self._enc_volt = (uint_encoder(*p.bus_voltage_range_v, 8, conv)
-                          if p.byte6 == "bus_voltage" and p.bus_voltage_range_v is not None
-                          else None)
-        self._error_byte = p.byte7 == "error_code"
-
-    def decode(self, data: bytes) -> MotorCommand | SpecialKind:
-        """An 8-byte command payload -> setpoints (SI, joint frame) or the special kind."""
-        out = self.decode_fields(data)
-        if isinstance(out, SpecialKind):
-            return out
-        return MotorCommand(0, *out)
-
-    def decode_fields(self, data: bytes) -> tuple[float, float, float, float, float] | SpecialKind:
-        """:meth:`decode` without building the ``MotorCommand``: ``(p_rad, v_rad_s, kp, kd,
-        tau_ff_nm)`` (SI, joint frame) or the special kind. ``data`` must be ``bytes``."""
-        kind = self._specials.get(data)
-        if kind is not None:
-            return kind
-        acc = int.from_bytes(data, "big")
-        pos, top, lo, span = self._p
-        p = ((acc >> pos) & top) * span / top + lo
-        pos, top, lo, span = self._v
-        v = ((acc >> pos) & top) * span / top + lo
-        pos, top, lo, span = self._kp
-        kp = ((acc >> pos) & top) * span / top + lo
-        pos, top, lo, span = self._kd
-        kd = ((acc >> pos) & top) * span / top + lo
-        pos, top, lo, span = self._t
-        t = ((acc >> pos) & top) * span / top + lo
-        d = self._d
-        return d * p, d * v, kp, kd, d * t
-
-    def encode_reply(self, *, motor_id: int, p_rad: float, v_rad_s: float, tau_nm: float,
-                     temperature_c: float, error_code: int, bus_voltage_v: float
-                     ) -> tuple[int, bytes]:
-        """(arbitration id, payload) of the state reply, as ``make_reply`` builds it."""
-        p = self.profile
-        rid = self._reply_id if self._fixed_reply_id else p.reply_id_base + motor_id
-        return rid, self.reply_payload(motor_id, p_rad, v_rad_s, tau_nm, temperature_c,
-                                       error_code, bus_voltage_v)
-
-    def reply_payload(self, motor_id: int, p_rad: float, v_rad_s: float, tau_nm: float,
-                      temperature_c: float, error_code: int, bus_voltage_v: float) -> bytes:
-        """The payload of :meth:`encode_reply` (positional arguments, no id)."""
-        # finite <=> x - x == 0 (inf - inf and nan - nan are nan): one test for the three
-        if not (p_rad - p_rad) + (v_rad_s - v_rad_s) + (tau_nm - tau_nm) == 0.0:
-            raise FrameError("non-finite state in the emulator", reason="range")
-        d = self._d
-        pu = self._enc_p(d * p_rad)
-        vu = self._enc_v(d * v_rad_s)
-        if self._current:
-            tu = self._enc_t(d * tau_nm / self._amps_div)
-        else:
-            tu = self._enc_t(d * tau_nm)
-        acc = ((motor_id & 0xFF) << 40) | (pu << 24) | (vu << 12) | tu
-        dlc = self._dlc
-        if dlc >= 7:
-            b6 = 0
-            if self._temperature:
-                t = temperature_c + self._offset40
-                b6 = round(t)
-                b6 = 0 if b6 < 0 else (255 if b6 > 255 else b6)  # min(max(round(t), 0), 255)
-            elif self._enc_volt is not None:
-                b6 = self._enc_volt(bus_voltage_v)
-            acc = (acc << 8) | b6
-        if dlc == 8:
-            acc = (acc << 8) | (error_code & 0xFF if self._error_byte else 0)
-        return acc.to_bytes(dlc if dlc >= 7 else 6, "big")
-
-
 @dataclass
 class FirmwareCounters:
     frames_rx: int = 0
@@ -245,7 +128,9 @@ class ActuatorEmulator:
         if not 0 <= self.motor_id <= 0xFF:
             raise InputError(f"motor id must be 0..255, got {self.motor_id}", key="motor_id")
         self.params = params or FirmwareParams()
-        self.command_id = command_id(profile, self.motor_id)
+        #: the profile's codec (the device side of both directions), built once
+        self.codec = codec = ActuatorCodec(profile)
+        self.command_id = codec.command_id(self.motor_id)
         lo, hi = profile.t_range_nm
         if profile.current_range_a is not None:
             k = profile.torque_constant_nm_per_a * profile.gear_ratio
@@ -253,9 +138,8 @@ class ActuatorEmulator:
             hi = min(hi, profile.current_range_a[1] * k)
         self.torque_range_wire_nm = (lo, hi)
         self.counters = FirmwareCounters()
-        self._fast = FastCodec(profile)
         # per-profile constants of the hot path (the profile and params are frozen)
-        self._reply_id = reply_id(profile, self.motor_id)
+        self._reply_id = codec.reply_id(self.motor_id)
         self._reply_ext = profile.reply_extended
         self._command_ext = profile.command_extended
         tmo = self.params.command_timeout_s
@@ -269,8 +153,6 @@ class ActuatorEmulator:
         self._bus_voltage_v = self.params.bus_voltage_v
         self._keep_dt = math.nan
         self._keep = 1.0
-        #: Decode/encode through ``exo_codmp.hw.codec`` itself (slower) instead of FastCodec.
-        self.use_codec = False
         self.t_s = 0.0
         self.theta_rad = 0.0        # output angle, joint frame, absolute (encoder)
         self.omega_rad_s = 0.0
@@ -323,23 +205,14 @@ class ActuatorEmulator:
     # -- CAN ---------------------------------------------------------------------------------
     def reply(self, now_s: float) -> can.Message:
         """The state reply as the profile encodes it."""
-        p = self.profile
         self.counters.replies += 1
-        if not self.use_codec:
-            data = self._fast.reply_payload(
-                self.motor_id, self.theta_rad - self.zero_offset_rad, self.omega_rad_s,
-                self.tau_nm, self.temperature_c,
-                self.injected_error or (ERROR_OVER_TEMPERATURE if self.over_temperature else 0),
-                self._bus_voltage_v)  # the error code: self.error_code
-            return message(now_s, self._reply_id, self._reply_ext, False, False, None,
-                           len(data), data)
-        frame = make_reply(
-            p, motor_id=self.motor_id, p_rad=self.position_rad, v_rad_s=self.omega_rad_s,
-            tau_nm=self.tau_nm,
-            temperature_c=self.temperature_c if p.byte6 == "temperature" else None,
-            bus_voltage_v=self.params.bus_voltage_v if p.byte6 == "bus_voltage" else None,
-            error_code=self.error_code if p.byte7 == "error_code" else 0)
-        return frame.to_message(timestamp=now_s)
+        data = self.codec.reply_data(
+            self.motor_id, self.theta_rad - self.zero_offset_rad, self.omega_rad_s,
+            self.tau_nm, self.temperature_c,
+            self.injected_error or (ERROR_OVER_TEMPERATURE if self.over_temperature else 0),
+            self._bus_voltage_v)  # the position: self.position_rad; the code: self.error_code
+        return message(now_s, self._reply_id, self._reply_ext, False, False, None,
+                       len(data), data)
 
     def addressed(self, msg: can.Message) -> bool:
         return (not msg.is_error_frame and not msg.is_remote_frame
@@ -361,22 +234,11 @@ class ActuatorEmulator:
             self.counters.ignored_silent += 1
             return None
         data = bytes(msg.data)
-        cmd: MotorCommand | SpecialCommand | SpecialKind | tuple[float, float, float, float,
-                                                                 float]
         if len(data) != 8:
             self.counters.malformed += 1
             return self.reply(now_s)
-        if self.use_codec:
-            try:
-                cmd = parse_command(self.profile, msg.arbitration_id, data)
-            except FrameError:
-                self.counters.malformed += 1
-                return self.reply(now_s)
-            if isinstance(cmd, MotorCommand):
-                cmd = (cmd.p_rad, cmd.v_rad_s, cmd.kp, cmd.kd, cmd.tau_ff_nm)
-        else:
-            cmd = self._fast.decode_fields(data)
-        if type(cmd) is tuple:
+        cmd = self.codec.command_fields(data)
+        if not isinstance(cmd, SpecialKind):
             if not self.motor_mode:
                 self.counters.commands_ignored += 1
             else:
@@ -385,8 +247,6 @@ class ActuatorEmulator:
                 self.last_command_s = now_s
                 self.timed_out = False
             return self.reply(now_s)
-        if isinstance(cmd, SpecialCommand):
-            cmd = cmd.kind
         self.counters.special += 1
         if cmd is SpecialKind.ENTER:
             if not self.motor_mode:

@@ -1,7 +1,8 @@
 """Sensor emulators: encode SI values into a sensor profile's frame at the profile's rate.
 
 Each emulator owns one ``SensorProfile`` (``exo_codmp.hw.load_sensor_profile``) and encodes
-through ``exo_codmp.hw.codec.make_sensor_frame``; the frame counter increments per frame, and
+through its ``exo_codmp.hw.codec.SensorCodec`` (the codec the host's driver decodes with);
+the frame counter increments per frame, and
 named status flags set the status signal's bits. Values are saturated to the signal's
 ``[min, max]`` (a real sensor saturates).
 
@@ -23,20 +24,21 @@ status ``heel_contact``/``toe_contact``; ``hip_angle_rad``/``hip_rate_rad_s`` th
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from types import MappingProxyType
-from typing import Literal
 
 import can
 import numpy as np
 
 from exo_codmp.errors import InputError
-from exo_codmp.hw.codec import make_sensor_frame
+from exo_codmp.hw.codec import COUNTER, STATUS, VALUE, SensorCodec, SignalCodec
 from exo_codmp.hw.profiles import SensorProfile
 from sim_bench.transports import message
 
 __all__ = ["FAULT_FLAGS", "SIGNAL_SOURCES", "NoiseSource", "SensorEmulator"]
+
+_NONE: frozenset[str] = frozenset()
 
 #: Signal name -> bench truth key (the bench fills these; see ``Bench.truth_values``).
 SIGNAL_SOURCES: dict[str, str] = {
@@ -48,13 +50,6 @@ SIGNAL_SOURCES: dict[str, str] = {
 }
 #: Status flag names that mean "this sensor's value is invalid" (set by the NaN fault).
 FAULT_FLAGS = ("sensor_fault", "amplifier_fault")
-
-
-def _inside(smin: float, smax: float, offset: float, scale: float, lo: int, hi: int) -> bool:
-    """Whether ``round((x - offset) / scale)`` stays in ``[lo, hi]`` for every ``x`` in
-    ``[smin, smax]`` (the rounded map is monotonic, so its ends decide)."""
-    ends = (round((smin - offset) / scale), round((smax - offset) / scale))
-    return lo <= min(ends) and max(ends) <= hi
 
 
 class NoiseSource:
@@ -113,65 +108,36 @@ class SensorEmulator:
             flags = profile.signal(self._status).flags
             self._flag_bits = {name: bit for bit, name in flags.items()}
         self._fault_flag = next((f for f in FAULT_FLAGS if f in self._flag_bits), None)
-        self._order: Literal["little", "big"] = (
-            "little" if profile.byte_order == "little_endian" else "big")
-        self._layout = [(sg.name, sg.start_byte, sg.start_byte + sg.bits // 8, sg.signed,
-                         sg.scale, sg.offset, *sg.raw_range, sg.name == self._counter_name,
-                         sg.name == self._status) for sg in profile.signals]
-        #: Encode through ``make_sensor_frame`` (slower, validating) instead of :meth:`encode`.
-        self.use_codec = False
-        # the fault-free path of :meth:`frame` in one pass: per signal in frame order,
-        # (kind 0 value / 1 status / 2 counter, name, first byte, end byte, signed, scale,
-        # offset, lowest raw, highest raw, min, max)
-        self._plain = [(2 if sg.name == self._counter_name else 1 if sg.name == self._status
-                        else 0, sg.name, sg.start_byte, sg.start_byte + sg.bits // 8, sg.signed,
-                        sg.scale, sg.offset, *sg.raw_range, sg.min, sg.max)
-                       for sg in profile.signals]
-        # frame_values: the value signals in signal_names order (slot in frame order, noise
-        # std, offset, scale, lowest raw or None when [min, max] maps inside the raw range,
-        # highest raw, min, max)
-        self._fast_values = [
-            (slot, self.noise_std.get(name, 0.0), offset, scale,
-             None if _inside(smin, smax, offset, scale, lo, hi) else int(lo), int(hi),
-             smin, smax)
-            for slot, (kind, name, _a, _b, _signed, scale, offset, lo, hi, smin,
-                       smax) in enumerate(self._plain) if kind == 0]
+        #: the profile's codec (the frame's layout and raw codes), built once
+        self.codec = codec = SensorCodec(profile)
+        sigs = codec.signals
+        #: frame_values: the value signals in signal_names order (slot in frame order, the
+        #: signal, its noise std)
+        self._fast_values = [(slot, s, self.noise_std.get(s.name, 0.0))
+                             for slot, s in enumerate(sigs) if s.kind == VALUE]
+        self._noisy = any(std > 0.0 for _slot, _sig, std in self._fast_values)
         # the status and counter with identity scaling (every bundled profile) are written
         # directly: _status_counter = (status slot, its lowest and highest raw, counter slot,
-        # counter modulus), slot -1: none or another scaling; those go through _fast_codes
-        # (slot, is the counter, offset, scale, lowest raw, highest raw, counter modulus)
+        # counter modulus), slot -1: none or another scaling; those go through _other_codes
         status_slot, status_raw, counter_slot, counter_mod = -1, (0, 0), -1, 1
-        self._fast_codes: list[tuple[int, bool, float, float, int, int, int]] = []
-        for slot, (kind, _name, a, b, _signed, scale, offset, lo, hi, _smin,
-                   _smax) in enumerate(self._plain):
-            if kind == 0:
+        #: (slot, signal) of a status or counter with another scaling (codec.raw_code)
+        self._other_codes: list[tuple[int, SignalCodec]] = []
+        for slot, s in enumerate(sigs):
+            if s.kind == VALUE:
                 continue
-            mod = 1 << (8 * (b - a))
-            ident = scale == 1.0 and offset == 0.0
-            if kind == 1 and ident:
-                status_slot, status_raw = slot, (int(lo), int(hi))
-            elif kind == 2 and ident and lo <= 0 and hi >= mod - 1:
+            mod = 1 << (8 * (s.end - s.start))
+            ident = s.scale == 1.0 and s.offset == 0.0
+            if s.kind == STATUS and ident:
+                status_slot, status_raw = slot, (s.raw_lo, s.raw_hi)
+            elif s.kind == COUNTER and ident and s.raw_lo <= 0 and s.raw_hi >= mod - 1:
                 counter_slot, counter_mod = slot, mod
             else:
-                self._fast_codes.append((slot, kind == 2, offset, scale, int(lo), int(hi), mod))
+                self._other_codes.append((slot, s))
         self._status_counter = (status_slot, *status_raw, counter_slot, counter_mod)
-        self._raws = [0] * len(self._plain)
+        self._raws = [0] * len(sigs)
         self._value_names = [sg.name for sg in self._value_signals]
         self._arbitration_id = profile.arbitration_id
         self._extended = profile.extended
-        # the whole frame as one struct when the signals are 1/2/4/8-byte fields in byte order
-        # without overlap (every bundled profile); else int.to_bytes per signal
-        codes = {(1, False): "B", (1, True): "b", (2, False): "H", (2, True): "h",
-                 (4, False): "I", (4, True): "i", (8, False): "Q", (8, True): "q"}
-        fmt, pos = ("<" if self._order == "little" else ">"), 0
-        self._struct: struct.Struct | None = None
-        for _, _, a, b, signed, *_ in self._plain:
-            if a < pos or (b - a, signed) not in codes or b > profile.dlc:
-                break
-            fmt += "x" * (a - pos) + codes[(b - a, signed)]
-            pos = b
-        else:
-            self._struct = struct.Struct(fmt + "x" * (profile.dlc - pos))
 
     @property
     def signal_names(self) -> tuple[str, ...]:
@@ -179,21 +145,6 @@ class SensorEmulator:
 
     def due(self, t_s: float) -> bool:
         return t_s + 1e-12 >= self.next_due_s
-
-    def encode(self, values: Mapping[str, float]) -> bytes:
-        """The frame's bytes for SI ``values`` of EVERY signal (status and counter included),
-        byte for byte what ``exo_codmp.hw.codec.make_sensor_frame`` builds (tested), without
-        its per-call validation: values must already be inside ``[min, max]``."""
-        data = bytearray(self.profile.dlc)
-        order = self._order
-        for name, a, b, signed, scale, offset, lo, hi, is_counter, _ in self._layout:
-            x = values[name]
-            if is_counter:
-                x = float(int(x) % (1 << (8 * (b - a))))  # kept a float: exact, <= 32 bits
-            raw = round((x - offset) / scale)
-            raw = lo if raw < lo else hi if raw > hi else raw
-            data[a:b] = int(raw).to_bytes(b - a, order, signed=signed)
-        return bytes(data)
 
     def frame(
         self,
@@ -209,7 +160,7 @@ class SensorEmulator:
         """Encode one frame stamped ``t_s`` and schedule the next one (``stuck``: the values
         held at the start of the window; ``stuck_counter_runs``: the counter still
         advances meanwhile)."""
-        if not (stuck or spikes or nan_signals or self.use_codec):
+        if not (stuck or spikes or nan_signals):
             return self._plain_frame(values, t_s, flags)
         self.next_due_s += self.period_s
         if self.next_due_s <= t_s:  # fell behind (real time): skip, do not burst
@@ -242,29 +193,13 @@ class SensorEmulator:
         nan_set = set(nan_signals) if nan_signals else set()
         if nan_set:
             flagset = flagset | ({self._fault_flag} if self._fault_flag else set())
-        out: dict[str, float] = {}
-        for s in self._value_signals:
-            out[s.name] = min(s.max, max(s.min, vals[s.name])) if s.name not in nan_set else 0.0
-        if self._status is not None:
-            status = 0
-            for name in flagset:
-                bit = self._flag_bits.get(name)
-                if bit is not None:
-                    status |= 1 << bit
-            out[self._status] = float(status)
-        if self._counter_name is not None:
-            out[self._counter_name] = float(counter)
-        data = self.encode(out) if not self.use_codec else make_sensor_frame(
-            self.profile, **out).data
-        if nan_set:
-            buf = bytearray(data)
-            for s in self._value_signals:
-                if s.name in nan_set:
-                    lo, hi = s.raw_range
-                    raw = lo if s.signed else hi
-                    a, b = s.start_byte, s.start_byte + s.bits // 8
-                    buf[a:b] = int(raw).to_bytes(b - a, self._order, signed=s.signed)
-            data = bytes(buf)
+        status = 0
+        for name in flagset:
+            bit = self._flag_bits.get(name)
+            if bit is not None:
+                status |= 1 << bit
+        data = self._encode([vals[name] for name in self._value_names], status, counter,
+                            nan_set)
         self.frames += 1
         return can.Message(arbitration_id=self.profile.arbitration_id, data=data,
                            dlc=len(data), is_extended_id=self.profile.extended, timestamp=t_s)
@@ -287,50 +222,47 @@ class SensorEmulator:
         bit = self._flag_bits.get(name)
         return 0 if bit is None else 1 << bit
 
-    def frame_values(self, values: Sequence[float], t_s: float, status: int = 0) -> can.Message:
-        """The fault-free :meth:`frame` from the value signals' SI values (Python floats) in
-        :attr:`signal_names` order and the status bit field ``status`` (``flag_mask`` of each
-        flag set, OR-ed): the same noise draws, saturation, rounding and bytes as the general
-        path (tested), with the per-signal constants computed once per profile."""
-        if self.use_codec:  # through make_sensor_frame: the general path
-            flags = [name for name, bit in self._flag_bits.items() if status >> bit & 1]
-            return self.frame(dict(zip(self._value_names, values, strict=True)), t_s,
-                              flags=flags)
-        due = self.next_due_s + self.period_s
-        # fell behind (real time): skip, do not burst
-        self.next_due_s = due if due > t_s else t_s + self.period_s
-        self._stuck = None
-        counter = (self.counter + 1) & 0xFFFFFFFF
-        normal = self._noise.normal
+    def _encode(self, values: Sequence[float], status: int, counter: int,
+                nan_names: AbstractSet[str]) -> bytes:
+        """The frame's bytes: each value (SI, :attr:`signal_names` order) saturated to its
+        ``[min, max]`` (the "not available" code for a signal in ``nan_names``), the status
+        bit field and the counter, through the codec's raw codes."""
         raws = self._raws  # frame order; every slot is overwritten below
-        for (slot, std, offset, scale, lo, hi, smin, smax), x in zip(self._fast_values, values,
-                                                                     strict=True):
-            if std > 0.0:  # self.noise_std.get(name, 0.0)
-                x += std * normal()
+        raw_code = self.codec.raw_code
+        for (slot, sig, _std), x in zip(self._fast_values, values, strict=True):
+            if nan_names and sig.name in nan_names:
+                raws[slot] = sig.raw_lo if sig.signed else sig.raw_hi
+                continue
+            smin, smax = sig.min, sig.max
             x = x if x > smin else smin  # min(smax, max(smin, x))
-            x = x if x < smax else smax
-            raw = round((x - offset) / scale)
-            # clamped to the raw range, unless [min, max] maps inside it (raw is monotonic)
-            raws[slot] = raw if lo is None else lo if raw < lo else hi if raw > hi else raw
+            raws[slot] = raw_code(sig, x if x < smax else smax)
         slot, lo, hi, cslot, mod = self._status_counter
         if slot >= 0:  # status, identity scaling: raw = round(float(status)) = status
             raws[slot] = lo if status < lo else hi if status > hi else status
         if cslot >= 0:  # counter, identity scaling, raw range holding [0, mod): counter % mod
             raws[cslot] = counter % mod
-        for slot, is_counter, offset, scale, lo, hi, mod in self._fast_codes:  # other scalings
-            if is_counter:  # int(float(counter)) % 2^bits (exact: counter < 2^32)
-                raw = round((counter % mod - offset) / scale)
+        for slot, sig in self._other_codes:  # other scalings
+            if sig.kind == COUNTER:  # the counter wraps at its width
+                raws[slot] = raw_code(sig, float(counter % (1 << 8 * (sig.end - sig.start))))
             else:
-                raw = round((float(status) - offset) / scale)
-            raws[slot] = lo if raw < lo else hi if raw > hi else raw
-        st = self._struct
-        if st is not None:
-            data = st.pack(*raws)
-        else:
-            buf = bytearray(self.profile.dlc)
-            for (_, _, a, b, signed, *_), raw in zip(self._plain, raws, strict=True):
-                buf[a:b] = raw.to_bytes(b - a, self._order, signed=signed)
-            data = bytes(buf)
+                raws[slot] = raw_code(sig, float(status))
+        return self.codec.pack(raws)
+
+    def frame_values(self, values: Sequence[float], t_s: float, status: int = 0) -> can.Message:
+        """The fault-free :meth:`frame` from the value signals' SI values (Python floats) in
+        :attr:`signal_names` order and the status bit field ``status`` (``flag_mask`` of each
+        flag set, OR-ed): the same noise draws, saturation, rounding and bytes as the general
+        path (tested), with the per-signal constants computed once per profile."""
+        due = self.next_due_s + self.period_s
+        # fell behind (real time): skip, do not burst
+        self.next_due_s = due if due > t_s else t_s + self.period_s
+        self._stuck = None
+        counter = (self.counter + 1) & 0xFFFFFFFF
+        if self._noisy:
+            normal = self._noise.normal
+            values = [x + std * normal() if std > 0.0 else x
+                      for (_slot, _sig, std), x in zip(self._fast_values, values, strict=True)]
+        data = self._encode(values, status, counter, _NONE)
         self.counter = counter
         self.frames += 1
         return message(t_s, self._arbitration_id, self._extended, False, False, None,

@@ -1,5 +1,12 @@
 """Pure CAN codec: SI values <-> frame bytes, driven entirely by a profile. No I/O, no clock.
 
+One codec object per profile, both directions (cantools style): :class:`ActuatorCodec`
+(commands and replies) and :class:`SensorCodec` (a sensor's frame), built once from the
+profile by whoever encodes or decodes repeatedly (the drivers, the bench's emulators); the
+module functions ``make_*`` / ``parse_*`` build one per call. A decoded reply is an
+:class:`ActuatorState`, a decoded sensor frame a :class:`SensorSample`: the very objects
+the drivers keep.
+
 Actuator frames follow the CubeMars/T-Motor MIT protocol (``docs/can-profiles.md``): special
 frames ``FF FF FF FF FF FF FF FC/FD/FE`` (enter motor mode, exit, set zero), an 8-byte command
 ``[p 16][v 12][kp 12][kd 12][t 12]`` (or the V3 Kp-first order) big-endian MSB first, and a
@@ -25,9 +32,9 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, TypeVar, cast
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 from exo_codmp.errors import ExoCodmpError, InputError
 from exo_codmp.hw.profiles import (
@@ -35,7 +42,6 @@ from exo_codmp.hw.profiles import (
     REPLY_LAYOUTS,
     ActuatorProfile,
     SensorProfile,
-    SignalSpec,
 )
 
 if TYPE_CHECKING:
@@ -43,12 +49,18 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SPECIAL_PAYLOADS",
+    "ActuatorCodec",
+    "ActuatorState",
+    "CommandField",
     "CommandRangeError",
     "Frame",
     "FrameError",
     "MotorCommand",
     "MotorReply",
+    "SensorCodec",
     "SensorReading",
+    "SensorSample",
+    "SignalCodec",
     "SpecialCommand",
     "SpecialKind",
     "command_id",
@@ -129,9 +141,14 @@ class SpecialCommand:
     kind: SpecialKind
 
 
-@dataclass(frozen=True)
-class MotorReply:
-    """A decoded state reply (SI, exoskeleton sign convention; output shaft)."""
+class ActuatorState(NamedTuple):
+    """A decoded state reply of an actuator (SI, exoskeleton sign convention, output shaft).
+
+    What :meth:`ActuatorCodec.decode_reply` returns and :class:`~exo_codmp.hw.drivers.
+    ActuatorDriver` keeps as ``latest``: ``rx_time_s`` is when it was received (the caller's
+    time base; 0.0 from :func:`parse_reply`, which has no clock), ``latency_s`` the time from
+    the matching send (None: unsolicited, or not known). Read it by name.
+    """
 
     motor_id: int
     p_rad: float
@@ -141,7 +158,24 @@ class MotorReply:
     bus_voltage_v: float | None
     error_code: int | None
     error_name: str | None
-    dlc: int
+    rx_time_s: float = 0.0
+    latency_s: float | None = None
+
+
+#: The name :func:`parse_reply` has always returned: the same type as :class:`ActuatorState`.
+MotorReply = ActuatorState
+
+
+class SensorSample(NamedTuple):
+    """A decoded sensor frame: SI ``values`` in the codec's ``value_names`` order (every
+    signal but the counter), set status ``flags``, rolling ``counter`` (None: the profile has
+    none), receive time (0.0 when decoded without a clock). What :meth:`SensorCodec.decode`
+    returns and :class:`~exo_codmp.hw.drivers.SensorDriver` keeps as ``latest``."""
+
+    values: tuple[float, ...]
+    flags: frozenset[str]
+    counter: int | None
+    rx_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -157,23 +191,40 @@ class SensorReading:
 # float <-> uint
 
 
-def float_to_uint(x: float, lo: float, hi: float, bits: int, convention: str) -> int:
-    """Encode ``x`` (already range-checked, finite) into an unsigned ``bits``-bit code."""
+def uint_encoder(lo: float, hi: float, bits: int, convention: str) -> Callable[[float], int]:
+    """The encoder of one ``bits``-bit field over ``[lo, hi]`` under ``convention`` (module
+    docstring), its constants computed once: ``x`` (finite) -> the unsigned code."""
     span = hi - lo
     top = (1 << bits) - 1
+    floor = math.floor
     if convention == "cheetah":
-        x = min(max(x, lo), hi)
-        u = math.floor((x - lo) * top / span)
+        def enc(x: float) -> int:
+            x = lo if x < lo else (hi if x > hi else x)
+            u = floor((x - lo) * top / span)
+            return 0 if u < 0 else (top if u > top else u)
     elif convention == "tmotor":
         ratio = (1 << bits) / span
-        x = min(max(x, lo), hi - 2.0 / ratio)
-        u = math.floor((x - lo) * ratio)
+        x_hi = hi - 2.0 / ratio
+
+        def enc(x: float) -> int:
+            x = lo if x < lo else (x_hi if x > x_hi else x)
+            u = floor((x - lo) * ratio)
+            return 0 if u < 0 else (top if u > top else u)
     elif convention == "dbc":
-        x = min(max(x, lo), hi)
-        u = round((x - lo) / (span / top))
+        step = span / top
+
+        def enc(x: float) -> int:
+            x = lo if x < lo else (hi if x > hi else x)
+            u = round((x - lo) / step)
+            return 0 if u < 0 else (top if u > top else u)
     else:  # pragma: no cover - profiles validate the name
         raise ValueError(f"unknown float convention {convention!r}")
-    return min(max(u, 0), top)
+    return enc
+
+
+def float_to_uint(x: float, lo: float, hi: float, bits: int, convention: str) -> int:
+    """Encode ``x`` (finite) into an unsigned ``bits``-bit code (:func:`uint_encoder`)."""
+    return uint_encoder(lo, hi, bits, convention)(x)
 
 
 def uint_to_float(u: int, lo: float, hi: float, bits: int) -> float:
@@ -238,31 +289,6 @@ def _check_motor_id(profile: ActuatorProfile, motor_id: int | None) -> int:
 
 
 # --------------------------------------------------------------------------------------
-# bit packing
-
-
-def _pack(fields: list[tuple[int, int]], nbytes: int) -> bytes:
-    acc = 0
-    nbits = 0
-    for value, width in fields:
-        acc = (acc << width) | (value & ((1 << width) - 1))
-        nbits += width
-    acc <<= nbytes * 8 - nbits
-    return acc.to_bytes(nbytes, "big")
-
-
-def _unpack(data: bytes, widths: list[int]) -> list[int]:
-    acc = int.from_bytes(data, "big")
-    total = len(data) * 8
-    out = []
-    pos = total
-    for w in widths:
-        pos -= w
-        out.append((acc >> pos) & ((1 << w) - 1))
-    return out
-
-
-# --------------------------------------------------------------------------------------
 # host side
 
 
@@ -286,248 +312,272 @@ def make_set_zero(profile: ActuatorProfile, motor_id: int | None = None) -> Fram
     return _special(profile, SpecialKind.ZERO, motor_id)
 
 
+# --------------------------------------------------------------------------------------
+# actuators
+
 _WIDTHS = {name: dict(layout) for name, layout in COMMAND_LAYOUTS.items()}
 _FIELD_KEYS = {"p": "p_rad", "v": "v_rad_s", "kp": "kp", "kd": "kd", "t": "tau_ff_nm"}
 _SPECIAL_SET = frozenset(SPECIAL_PAYLOADS.values())
-_WIRE_ORDER = ("p", "v", "kp", "kd", "t")
+_SPECIAL_KINDS = {payload: kind for kind, payload in SPECIAL_PAYLOADS.items()}
+_FIELD_ORDER = ("p", "v", "kp", "kd", "t")
 
 
-def uint_encoder(lo: float, hi: float, bits: int, convention: str) -> Callable[[float], int]:
-    """``float_to_uint(x, lo, hi, bits, convention)`` as a function of ``x`` alone, with the
-    field's constants computed once: the same arithmetic in the same order, so the same code
-    for every finite ``x`` (tested against ``float_to_uint``). ``x`` must be finite."""
-    span = hi - lo
-    top = (1 << bits) - 1
-    floor = math.floor
-    if convention == "cheetah":
-        def enc(x: float) -> int:
-            x = lo if x < lo else (hi if x > hi else x)
-            u = floor((x - lo) * top / span)
-            return 0 if u < 0 else (top if u > top else u)
-    elif convention == "tmotor":
-        ratio = (1 << bits) / span
-        x_hi = hi - 2.0 / ratio
+class CommandField(NamedTuple):
+    """One field of the command frame as a codec uses it."""
 
-        def enc(x: float) -> int:
-            x = lo if x < lo else (x_hi if x > x_hi else x)  # min(max(x, lo), x_hi)
-            u = floor((x - lo) * ratio)
-            return 0 if u < 0 else (top if u > top else u)
-    elif convention == "dbc":
-        step = span / top
-
-        def enc(x: float) -> int:
-            x = lo if x < lo else (hi if x > hi else x)
-            u = round((x - lo) / step)
-            return 0 if u < 0 else (top if u > top else u)
-    else:  # pragma: no cover - profiles validate the name
-        raise ValueError(f"unknown float convention {convention!r}")
-    return enc
+    key: str  # the setpoint's keyword (p_rad, v_rad_s, kp, kd, tau_ff_nm)
+    lo: float  # wire range
+    hi: float
+    sign: float  # wire = sign * setpoint (the axis direction; 1 for the gains)
+    shift: int  # bit position of the field's LSB in the 64-bit frame
+    top: int  # largest code, 2**bits - 1
+    encode: Callable[[float], int]  # wire value (finite) -> code (uint_encoder)
 
 
-class _CommandPlan:
-    """Per-profile constants of the command frame (built once per profile object)."""
+_ReplyDecoder = Callable[..., ActuatorState]
+
+
+class ActuatorCodec:
+    """Both directions of an actuator profile's frames, built once from the profile.
+
+    Host side: :meth:`encode_command` (and :meth:`torque_only_data`, the runtime's pure
+    torque mode), :meth:`decode_reply`. Device side (the firmware emulator):
+    :meth:`command_fields` / :meth:`parse_command`, :meth:`reply_data` /
+    :meth:`encode_reply`. The module functions ``make_command``, ``parse_reply``, ... build
+    one per call; a driver or emulator builds one and keeps it. Every value is checked on
+    every call.
+    """
 
     def __init__(self, profile: ActuatorProfile) -> None:
-        widths = _WIDTHS[profile.command_layout]
-        conv = profile.float_convention
-        self.direction = profile.axis_direction
-        #: the factor from the value given to the wire value, per field in the wire order
-        #: (the axis direction for p, v and t; gains are unsigned)
-        d = float(profile.axis_direction)
-        self.signs = (d, d, 1.0, 1.0, d)
-        self.refuse = profile.out_of_range == "refuse"
+        self.profile = profile
         self.name = profile.name
-        self.extended = profile.command_extended
-        self.id_base = profile.command_id_base
-        # validation in the wire order p, v, kp, kd, t (which field an error names)
-        self.fields = tuple(
-            (name, _FIELD_KEYS[name], *profile.field_range(name),
-             uint_encoder(*profile.field_range(name), widths[name], conv))
-            for name in _WIRE_ORDER)
+        d = profile.axis_direction
+        self.axis_direction = d
+        conv = profile.float_convention
+        self.refuse = profile.out_of_range == "refuse"
+        self.command_extended = profile.command_extended
+        self.command_id_base = profile.command_id_base
+        widths = _WIDTHS[profile.command_layout]
         shifts = {}
         pos = 64
         for name, width in COMMAND_LAYOUTS[profile.command_layout]:
             pos -= width
             shifts[name] = pos
-        #: bit position of each field, in the wire order
-        self.shifts = tuple(shifts[name] for name in _WIRE_ORDER)
+        #: the five command fields in the order p, v, kp, kd, t (the order errors name them)
+        self.fields = tuple(
+            CommandField(_FIELD_KEYS[name], *profile.field_range(name),
+                         float(d) if name in ("p", "v", "t") else 1.0, shifts[name],
+                         (1 << widths[name]) - 1,
+                         uint_encoder(*profile.field_range(name), widths[name], conv))
+            for name in _FIELD_ORDER)
         self.kd_shift = shifts["kd"]
-        # torque-only commands (p = v = kp = kd = 0: the runtime's pure torque mode): the
-        # four fixed fields encoded once (None if 0 is outside one of their ranges)
+        # torque-only commands (p = v = kp = kd = 0): the four fixed fields encoded once
+        # (None if 0 is outside one of their ranges)
         zero = 0
-        for (_n, _k, lo, hi, enc), shift in zip(self.fields[:4], self.shifts[:4],
-                                               strict=True):
-            if not lo <= 0.0 <= hi:
+        for f in self.fields[:4]:
+            if not f.lo <= 0.0 <= f.hi:
                 zero = -1
                 break
-            zero |= enc(0.0) << shift
+            zero |= f.encode(0.0) << f.shift
         self.zero_bits: int | None = zero if zero >= 0 else None
-        _n, _k, self.t_lo, self.t_hi, self.t_enc = self.fields[4]
-        self.t_shift = self.shifts[4]
+        # the reply
+        self.reply_extended = profile.reply_extended
+        self.reply_dlc = profile.reply_dlc
+        self.reply_fixed_id = profile.reply_id_mode == "fixed"
+        self.reply_id_base = profile.reply_id_base
+        self._enc_p = uint_encoder(*profile.p_range_rad, 16, conv)
+        self._enc_v = uint_encoder(*profile.v_range_rad_s, 12, conv)
+        self.current = profile.current_range_a is not None
+        #: N·m per A at the output shaft (torque constant times gear ratio)
+        self.nm_per_a = profile.torque_constant_nm_per_a * profile.gear_ratio
+        t_range = (profile.current_range_a if profile.current_range_a is not None
+                   else profile.t_range_nm)
+        self._enc_t = uint_encoder(*t_range, 12, conv)
+        self.byte6_temperature = profile.byte6 == "temperature"
+        self.temperature_offset_c = 40.0 if profile.temperature == "offset40" else 0.0
+        v_range = profile.bus_voltage_range_v
+        self._enc_volt = (uint_encoder(*v_range, 8, conv)
+                          if profile.byte6 == "bus_voltage" and v_range is not None else None)
+        self.byte7_error = profile.byte7 == "error_code"
+        #: ``decode_reply(data, arbitration_id, rx_time_s=0.0, latency_s=None)``: a 6/7/8-byte
+        #: state reply (any length in ``reply.accept_dlc``) -> :class:`ActuatorState`.
+        #: Byte 6 is decoded only when the frame has it and the profile says what it is;
+        #: likewise byte 7. :class:`FrameError` for a length or arbitration id the profile
+        #: does not allow. Byte 0 (motor id) is returned, not checked: the driver checks it.
+        self.decode_reply: _ReplyDecoder = _reply_decoder(self, profile, t_range)
+
+    # -- ids -----------------------------------------------------------------------
+    def command_id(self, motor_id: int) -> int:
+        return self.command_id_base + motor_id
+
+    def reply_id(self, motor_id: int) -> int:
+        return self.reply_id_base if self.reply_fixed_id else self.reply_id_base + motor_id
+
+    # -- host side -----------------------------------------------------------------
+    def encode_command(self, *, p_rad: object, v_rad_s: object, kp: object, kd: object,
+                       tau_ff_nm: object, motor_id: int | None = None) -> Frame:
+        """The command frame (see :func:`make_command`)."""
+        mid = _check_motor_id(self.profile, motor_id)
+        clamped: list[str] | None = None
+        acc = 0
+        isf = math.isfinite
+        # each value checked as given (before the axis direction is applied), p, v, kp, kd, t
+        for f, x in zip(self.fields, (p_rad, v_rad_s, kp, kd, tau_ff_nm), strict=True):
+            if type(x) is not float or not isf(x):
+                x = _finite_float(x, f.key)
+            x = f.sign * x
+            lo, hi = f.lo, f.hi
+            if not lo <= x <= hi:
+                if self.refuse:
+                    raise CommandRangeError(
+                        f"{x:g} (wire) outside [{lo:g}, {hi:g}] of profile {self.name!r}",
+                        key=f.key)
+                if clamped is None:
+                    clamped = []
+                clamped.append(f.key)
+                x = min(max(x, lo), hi)
+            acc |= f.encode(float(x)) << f.shift
+        data = acc.to_bytes(8, "big")
+        if data in _SPECIAL_SET:
+            # p, v, kp, kd all at their maximum code and t one to three codes below it would
+            # read as enter/exit/zero on the motor: take one LSB off the damping instead.
+            data = (acc - (1 << self.kd_shift)).to_bytes(8, "big")
+            if clamped is None:
+                clamped = []
+            clamped.append("kd")
+        return Frame(self.command_id_base + mid, data, self.command_extended,
+                     tuple(clamped) if clamped is not None else ())
 
     def torque_only_data(self, tau_ff_nm: object) -> bytes | None:
-        """The bytes :func:`make_command` gives for ``p = v = kp = kd = 0`` and this torque
-        (N·m), or None when only the general path can tell (a torque that is not a float,
-        not finite or out of range; a frame that would alias a special payload)."""
+        """The bytes :meth:`encode_command` gives for ``p = v = kp = kd = 0`` and this torque
+        (N·m), or None when only :meth:`encode_command` can tell (a torque that is not a
+        float, not finite or out of range; a frame that would alias a special payload)."""
         zero = self.zero_bits
         if zero is None or type(tau_ff_nm) is not float:
             return None
-        x = self.direction * tau_ff_nm
-        if not self.t_lo <= x <= self.t_hi:  # also false for NaN
+        t = self.fields[4]
+        x = t.sign * tau_ff_nm
+        if not t.lo <= x <= t.hi:  # also false for NaN
             return None
-        data = (zero | self.t_enc(x) << self.t_shift).to_bytes(8, "big")
+        data = (zero | t.encode(x) << t.shift).to_bytes(8, "big")
         return None if data in _SPECIAL_SET else data
 
+    # -- device side ---------------------------------------------------------------
+    def command_fields(self, data: bytes) -> tuple[float, float, float, float, float] | \
+            SpecialKind:
+        """An 8-byte command payload (``bytes``) -> the special frame's kind, or the
+        setpoints ``(p_rad, v_rad_s, kp, kd, tau_ff_nm)`` (SI, exoskeleton convention)."""
+        kind = _SPECIAL_KINDS.get(data)
+        if kind is not None:
+            return kind
+        acc = int.from_bytes(data, "big")
+        p, v, kp, kd, t = self.fields
+        return (p.sign * (((acc >> p.shift) & p.top) * (p.hi - p.lo) / p.top + p.lo),
+                v.sign * (((acc >> v.shift) & v.top) * (v.hi - v.lo) / v.top + v.lo),
+                ((acc >> kp.shift) & kp.top) * (kp.hi - kp.lo) / kp.top + kp.lo,
+                ((acc >> kd.shift) & kd.top) * (kd.hi - kd.lo) / kd.top + kd.lo,
+                t.sign * (((acc >> t.shift) & t.top) * (t.hi - t.lo) / t.top + t.lo))
 
-_P = TypeVar("_P")
-_PLANS: dict[tuple[int, type], tuple[object, object]] = {}
+    def parse_command(self, arbitration_id: int, data: bytes) -> MotorCommand | SpecialCommand:
+        """See :func:`parse_command`."""
+        data = bytes(data)
+        mid = arbitration_id - self.command_id_base
+        if not 0 <= mid <= 0xFF:
+            raise FrameError(f"id 0x{arbitration_id:X} is not a command id of {self.name!r}",
+                             reason="id")
+        if len(data) != 8:
+            raise FrameError(f"command of {len(data)} bytes, 8 expected", reason="dlc")
+        out = self.command_fields(data)
+        if isinstance(out, SpecialKind):
+            return SpecialCommand(mid, out)
+        return MotorCommand(mid, *out)
 
+    def reply_data(self, motor_id: int, p_rad: object, v_rad_s: object, tau_nm: object,
+                   temperature_c: object, error_code: int, bus_voltage_v: object) -> bytes:
+        """The payload of the state reply (``reply.dlc`` bytes; see :func:`make_reply`):
+        values are clamped to the profile's ranges (a real firmware saturates too); NaN, or
+        a missing temperature or bus voltage that byte 6 carries, is a
+        :class:`CommandRangeError`."""
+        if type(motor_id) is not int or not 0 <= motor_id <= 0xFF:
+            motor_id = _check_motor_id(self.profile, motor_id)
+        # finite <=> x - x == 0 (inf - inf and nan - nan are nan): one test for the three
+        if not (type(p_rad) is float and type(v_rad_s) is float and type(tau_nm) is float
+                and (p_rad - p_rad) + (v_rad_s - v_rad_s) + (tau_nm - tau_nm) == 0.0):
+            p_rad = _finite_float(p_rad, "p_rad")
+            v_rad_s = _finite_float(v_rad_s, "v_rad_s")
+            tau_nm = _finite_float(tau_nm, "tau_nm")
+        d = self.axis_direction
+        pu = self._enc_p(d * p_rad)
+        vu = self._enc_v(d * v_rad_s)
+        if self.current:
+            tu = self._enc_t(d * tau_nm / self.nm_per_a)
+        else:
+            tu = self._enc_t(d * tau_nm)
+        acc = (motor_id << 40) | (pu << 24) | (vu << 12) | tu
+        dlc = self.reply_dlc
+        if dlc >= 7:
+            b6 = 0
+            if self.byte6_temperature:
+                if temperature_c is None:
+                    raise CommandRangeError("a finite temperature is needed for byte 6",
+                                            key="temperature_c")
+                if type(temperature_c) is not float:
+                    temperature_c = _finite_float(temperature_c, "temperature_c")
+                t = temperature_c + self.temperature_offset_c
+                if not t - t == 0.0:
+                    _finite_float(temperature_c, "temperature_c")
+                b6 = round(t)
+                b6 = 0 if b6 < 0 else (255 if b6 > 255 else b6)  # min(max(round(t), 0), 255)
+            elif self._enc_volt is not None:
+                if bus_voltage_v is None:
+                    raise CommandRangeError("a finite bus voltage is needed for byte 6",
+                                            key="bus_voltage_v")
+                b6 = self._enc_volt(_finite_float(bus_voltage_v, "bus_voltage_v"))
+            acc = (acc << 8) | b6
+        if dlc == 8:
+            if type(error_code) is not int or not 0 <= error_code <= 255:
+                raise CommandRangeError(f"must be 0..255, got {error_code!r}",
+                                        key="error_code")
+            acc = (acc << 8) | (error_code if self.byte7_error else 0)
+        return acc.to_bytes(dlc if dlc >= 7 else 6, "big")
 
-def _plan(profile: object, kind: type[_P]) -> _P:
-    """The ``kind`` plan of ``profile``, cached by object identity (profiles are frozen
-    dataclasses: what a plan is computed from never changes)."""
-    key = (id(profile), kind)
-    hit = _PLANS.get(key)
-    if hit is not None and hit[0] is profile:
-        return cast(_P, hit[1])
-    plan = kind(profile)  # type: ignore[call-arg]
-    if len(_PLANS) > 512:  # many profiles made by tests: start over (plans are cheap)
-        _PLANS.clear()
-    _PLANS[key] = (profile, plan)
-    return plan
-
-
-def make_command(
-    profile: ActuatorProfile,
-    *,
-    p_rad: object,
-    v_rad_s: object,
-    kp: object,
-    kd: object,
-    tau_ff_nm: object,
-    motor_id: int | None = None,
-) -> Frame:
-    """Build an MIT command frame (8 bytes) from SI setpoints in the exoskeleton's convention.
-
-    Parameters
-    ----------
-    p_rad, v_rad_s, tau_ff_nm:
-        Output-shaft position (rad), velocity (rad/s) and feed-forward torque (N·m); the
-        wire value is ``axis_direction`` times these.
-    kp, kd:
-        Stiffness (N·m/rad) and damping (N·m·s/rad), unsigned.
-
-    Raises
-    ------
-    CommandRangeError
-        A value is NaN/inf (always), or outside the profile's range when
-        ``out_of_range = "refuse"``. With ``"clamp"`` it is clamped and listed in
-        ``Frame.clamped``. A command whose bytes would equal a special frame (every field at
-        its maximum, torque within 3 LSB of it) gets one LSB less damping (``"kd"`` in
-        ``Frame.clamped``).
-
-    Every value is checked on every call; the profile's ranges, bit positions and
-    float/uint constants are computed once per profile object (``_CommandPlan``).
-    """
-    plan = _plan(profile, _CommandPlan)
-    mid = _check_motor_id(profile, motor_id)
-    clamped: list[str] | None = None
-    acc = 0
-    isf = math.isfinite
-    # each value checked as given (before the axis direction is applied), in the wire order
-    for (_name, key, lo, hi, enc), x, sign, shift in zip(
-            plan.fields, (p_rad, v_rad_s, kp, kd, tau_ff_nm), plan.signs, plan.shifts,
-            strict=True):
-        if type(x) is not float or not isf(x):
-            x = _finite_float(x, key)
-        x = sign * x
-        if not lo <= x <= hi:
-            if plan.refuse:
-                raise CommandRangeError(
-                    f"{x:g} (wire) outside [{lo:g}, {hi:g}] of profile {plan.name!r}",
-                    key=key)
-            if clamped is None:
-                clamped = []
-            clamped.append(key)
-            x = min(max(x, lo), hi)
-        acc |= enc(float(x)) << shift
-    data = acc.to_bytes(8, "big")
-    if data in _SPECIAL_SET:
-        # p, v, kp, kd all at their maximum code and t one to three codes below it would
-        # read as enter/exit/zero on the motor: take one LSB off the damping instead.
-        data = (acc - (1 << plan.kd_shift)).to_bytes(8, "big")
-        if clamped is None:
-            clamped = []
-        clamped.append("kd")
-    return Frame(plan.id_base + mid, data, plan.extended,
-                 tuple(clamped) if clamped is not None else ())
-
-
-def _decode_temperature(profile: ActuatorProfile, raw: int) -> float:
-    if profile.temperature == "offset40":
-        return float(raw) - 40.0
-    return float(raw)
-
-
-class _ReplyPlan:
-    """Per-profile constants of the state reply (built once per profile object)."""
-
-    def __init__(self, profile: ActuatorProfile) -> None:
-        self.profile = profile
-        self.accept = frozenset(profile.reply_accept_dlc)
-        self.accept_list = list(profile.reply_accept_dlc)
-        self.name = profile.name
-        self.fixed = profile.reply_id_mode == "fixed"
-        self.id_base = profile.reply_id_base
-        shifts = []
-        pos = 48
-        for _, width in REPLY_LAYOUTS[profile.reply_layout]:
-            pos -= width
-            shifts.append((pos, (1 << width) - 1))
-        self.shifts = tuple(shifts)
-        self.d = profile.axis_direction
-        # uint_to_float(u, lo, hi, bits) = u * (hi - lo) / ((1 << bits) - 1) + lo
-        lo, hi = profile.p_range_rad
-        self.p = (hi - lo, (1 << 16) - 1, lo)
-        lo, hi = profile.v_range_rad_s
-        self.v = (hi - lo, (1 << 12) - 1, lo)
-        self.current = profile.current_range_a is not None
-        lo, hi = profile.current_range_a if profile.current_range_a is not None \
-            else profile.t_range_nm
-        self.t = (hi - lo, (1 << 12) - 1, lo)
-        self.kt = profile.torque_constant_nm_per_a
-        self.gear = profile.gear_ratio
-        self.temperature = n6 = profile.byte6 == "temperature"
-        self.offset40 = profile.temperature == "offset40"
-        self.voltage = (not n6 and profile.byte6 == "bus_voltage"
-                        and profile.bus_voltage_range_v is not None)
-        self.error = profile.byte7 == "error_code"
-        self.error_codes = profile.error_codes
-        #: ``decode(data, arbitration_id)`` -> the fields of :class:`MotorReply` but ``dlc``
-        self.decode = _reply_decoder(self)
+    def encode_reply(self, *, motor_id: int, p_rad: object, v_rad_s: object, tau_nm: object,
+                     temperature_c: object = None, error_code: int = 0,
+                     bus_voltage_v: object = None) -> Frame:
+        """The state reply frame (see :func:`make_reply`)."""
+        mid = _check_motor_id(self.profile, motor_id)
+        return Frame(self.reply_id(mid), self.reply_data(mid, p_rad, v_rad_s, tau_nm,
+                                                         temperature_c, error_code,
+                                                         bus_voltage_v),
+                     self.reply_extended)
 
 
-def _reply_decoder(plan: _ReplyPlan) -> Callable[[bytes | bytearray, int], tuple[
-        int, float, float, float, float | None, float | None, int | None, str | None]]:
-    """The reply decoder of a plan: its constants bound once (closure variables instead of
-    attribute look-ups); the checks and the arithmetic of the generic decoder
-    (``tests/hw/hw_codec_reference.py``), in the same order: the same values and errors
-    (tested)."""
-    accept, accept_list, pname = plan.accept, plan.accept_list, plan.name
-    fixed, id_base = plan.fixed, plan.id_base
-    (s0, m0), (s1, m1), (s2, m2), (s3, m3) = plan.shifts
-    d = plan.d
-    p_span, p_top, p_lo = plan.p
-    v_span, v_top, v_lo = plan.v
-    t_span, t_top, t_lo = plan.t
-    current, kt, gear = plan.current, plan.kt, plan.gear
-    temperature, offset40, voltage = plan.temperature, plan.offset40, plan.voltage
-    v_range = plan.profile.bus_voltage_range_v
-    error, codes = plan.error, plan.error_codes
+def _reply_decoder(codec: ActuatorCodec, profile: ActuatorProfile,
+                   t_range: tuple[float, float]) -> _ReplyDecoder:
+    """The reply decoder of a codec, its constants bound once (closure variables instead
+    of attribute look-ups on the 1 kHz path)."""
+    accept = frozenset(profile.reply_accept_dlc)
+    accept_list = list(profile.reply_accept_dlc)
+    pname = profile.name
+    fixed, id_base = codec.reply_fixed_id, codec.reply_id_base
+    (s0, m0), (s1, m1), (s2, m2), (s3, m3) = _reply_shifts(profile)
+    d = profile.axis_direction
+    p_lo, p_hi = profile.p_range_rad
+    p_span, p_top = p_hi - p_lo, (1 << 16) - 1
+    v_lo, v_hi = profile.v_range_rad_s
+    v_span, v_top = v_hi - v_lo, (1 << 12) - 1
+    t_lo, t_hi = t_range
+    t_span, t_top = t_hi - t_lo, (1 << 12) - 1
+    current, kt, gear = codec.current, profile.torque_constant_nm_per_a, profile.gear_ratio
+    temperature = codec.byte6_temperature
+    offset40 = profile.temperature == "offset40"
+    v_range = profile.bus_voltage_range_v
+    voltage = profile.byte6 == "bus_voltage" and v_range is not None
+    error, codes = codec.byte7_error, profile.error_codes
     from_bytes = int.from_bytes
 
-    def decode(data: bytes | bytearray, arbitration_id: int) -> tuple[
-            int, float, float, float, float | None, float | None, int | None, str | None]:
+    def decode_reply(data: bytes | bytearray, arbitration_id: int, rx_time_s: float = 0.0,
+                     latency_s: float | None = None) -> ActuatorState:
         n = len(data)
         if n not in accept:
             raise FrameError(f"reply of {n} bytes; profile {pname!r} accepts "
@@ -560,29 +610,61 @@ def _reply_decoder(plan: _ReplyPlan) -> Callable[[bytes | bytearray, int], tuple
                 name = codes.get(code)
                 if name is None:
                     name = f"unknown_{code}"
-        return (acc >> s0) & m0, p, v, tau, temp, volt, code, name
+        return ActuatorState((acc >> s0) & m0, p, v, tau, temp, volt, code, name, rx_time_s,
+                             latency_s)
 
-    return decode
-
-
-def _decode_reply(plan: _ReplyPlan, data: bytes, arbitration_id: int) -> tuple[
-        int, float, float, float, float | None, float | None, int | None, str | None, int]:
-    """The fields of :class:`MotorReply`, in order (see :func:`parse_reply`)."""
-    return (*plan.decode(data, arbitration_id), len(data))
+    return decode_reply
 
 
-def parse_reply(profile: ActuatorProfile, data: bytes, arbitration_id: int) -> MotorReply:
-    """Decode a 6/7/8-byte state reply (any length in ``reply.accept_dlc``).
+def _reply_shifts(profile: ActuatorProfile) -> list[tuple[int, int]]:
+    """(bit position, mask) of each field of the reply's first six bytes, in layout order."""
+    out = []
+    pos = 48
+    for _, width in REPLY_LAYOUTS[profile.reply_layout]:
+        pos -= width
+        out.append((pos, (1 << width) - 1))
+    return out
 
-    Byte 6 is decoded only when the frame has it and the profile says what it is; likewise
-    byte 7 (error code). Raises :class:`FrameError` for a length or arbitration id the
-    profile does not allow. Byte 0 (motor id) is returned, not checked: the driver checks it.
+
+def make_command(
+    profile: ActuatorProfile,
+    *,
+    p_rad: object,
+    v_rad_s: object,
+    kp: object,
+    kd: object,
+    tau_ff_nm: object,
+    motor_id: int | None = None,
+) -> Frame:
+    """Build an MIT command frame (8 bytes) from SI setpoints in the exoskeleton's convention.
+
+    Parameters
+    ----------
+    p_rad, v_rad_s, tau_ff_nm:
+        Output-shaft position (rad), velocity (rad/s) and feed-forward torque (N·m); the
+        wire value is ``axis_direction`` times these.
+    kp, kd:
+        Stiffness (N·m/rad) and damping (N·m·s/rad), unsigned.
+
+    Raises
+    ------
+    CommandRangeError
+        A value is NaN/inf (always), or outside the profile's range when
+        ``out_of_range = "refuse"``. With ``"clamp"`` it is clamped and listed in
+        ``Frame.clamped``. A command whose bytes would equal a special frame (every field at
+        its maximum, torque within 3 LSB of it) gets one LSB less damping (``"kd"`` in
+        ``Frame.clamped``).
+
+    Builds an :class:`ActuatorCodec` for the call: code that sends repeatedly keeps one.
     """
-    return MotorReply(*_decode_reply(_plan(profile, _ReplyPlan), bytes(data), arbitration_id))
+    return ActuatorCodec(profile).encode_command(p_rad=p_rad, v_rad_s=v_rad_s, kp=kp, kd=kd,
+                                                 tau_ff_nm=tau_ff_nm, motor_id=motor_id)
 
 
-# --------------------------------------------------------------------------------------
-# device side
+def parse_reply(profile: ActuatorProfile, data: bytes, arbitration_id: int) -> ActuatorState:
+    """Decode a 6/7/8-byte state reply (any length in ``reply.accept_dlc``); see
+    :attr:`ActuatorCodec.decode_reply` (``rx_time_s`` 0.0, ``latency_s`` None)."""
+    return ActuatorCodec(profile).decode_reply(bytes(data), arbitration_id)
 
 
 def parse_command(profile: ActuatorProfile, arbitration_id: int,
@@ -593,23 +675,7 @@ def parse_command(profile: ActuatorProfile, arbitration_id: int,
     values in the exoskeleton's convention. Raises :class:`FrameError` for a DLC other than
     8 or an id below ``command_id_base`` / beyond 255 motors.
     """
-    data = bytes(data)
-    mid = arbitration_id - profile.command_id_base
-    if not 0 <= mid <= 0xFF:
-        raise FrameError(f"id 0x{arbitration_id:X} is not a command id of {profile.name!r}",
-                         reason="id")
-    if len(data) != 8:
-        raise FrameError(f"command of {len(data)} bytes, 8 expected", reason="dlc")
-    for kind, payload in SPECIAL_PAYLOADS.items():
-        if data == payload:
-            return SpecialCommand(mid, kind)
-    layout = COMMAND_LAYOUTS[profile.command_layout]
-    codes = dict(zip([n for n, _ in layout], _unpack(data, [w for _, w in layout]),
-                     strict=True))
-    widths = dict(layout)
-    val = {n: uint_to_float(codes[n], *profile.field_range(n), widths[n]) for n in codes}
-    d = profile.axis_direction
-    return MotorCommand(mid, d * val["p"], d * val["v"], val["kp"], val["kd"], d * val["t"])
+    return ActuatorCodec(profile).parse_command(arbitration_id, data)
 
 
 def make_reply(
@@ -629,146 +695,154 @@ def make_reply(
     :class:`CommandRangeError`. ``temperature_c`` is required when byte 6 is a temperature,
     ``bus_voltage_v`` when it is the bus voltage.
     """
-    mid = _check_motor_id(profile, motor_id)
-    d = profile.axis_direction
-    conv = profile.float_convention
-    p_rad = _finite_float(p_rad, "p_rad")
-    v_rad_s = _finite_float(v_rad_s, "v_rad_s")
-    tau_nm = _finite_float(tau_nm, "tau_nm")
-    pu = float_to_uint(d * p_rad, *profile.p_range_rad, 16, conv)
-    vu = float_to_uint(d * v_rad_s, *profile.v_range_rad_s, 12, conv)
-    if profile.current_range_a is not None:
-        amps = d * tau_nm / (profile.torque_constant_nm_per_a * profile.gear_ratio)
-        tu = float_to_uint(amps, *profile.current_range_a, 12, conv)
-    else:
-        tu = float_to_uint(d * tau_nm, *profile.t_range_nm, 12, conv)
-    out = bytearray(_pack([(mid, 8), (pu, 16), (vu, 12), (tu, 12)], 6))
-    if profile.reply_dlc >= 7:
-        b6 = 0
-        if profile.byte6 == "temperature":
-            if temperature_c is None:
-                raise CommandRangeError("a finite temperature is needed for byte 6",
-                                        key="temperature_c")
-            t = _finite_float(temperature_c, "temperature_c") + (
-                40.0 if profile.temperature == "offset40" else 0.0)
-            b6 = min(max(round(t), 0), 255)
-        elif profile.byte6 == "bus_voltage" and profile.bus_voltage_range_v is not None:
-            if bus_voltage_v is None:
-                raise CommandRangeError("a finite bus voltage is needed for byte 6",
-                                        key="bus_voltage_v")
-            b6 = float_to_uint(_finite_float(bus_voltage_v, "bus_voltage_v"),
-                               *profile.bus_voltage_range_v, 8, conv)
-        out.append(b6)
-    if profile.reply_dlc == 8:
-        if isinstance(error_code, bool) or not isinstance(error_code, int) \
-                or not 0 <= error_code <= 255:
-            raise CommandRangeError(f"must be 0..255, got {error_code!r}", key="error_code")
-        out.append(error_code if profile.byte7 == "error_code" else 0)
-    return Frame(reply_id(profile, mid), bytes(out), profile.reply_extended)
+    return ActuatorCodec(profile).encode_reply(
+        motor_id=motor_id, p_rad=p_rad, v_rad_s=v_rad_s, tau_nm=tau_nm,
+        temperature_c=temperature_c, error_code=error_code, bus_voltage_v=bus_voltage_v)
 
 
 # --------------------------------------------------------------------------------------
 # sensors
 
-
-def _sig_bytes(profile: SensorProfile, s: SignalSpec) -> tuple[int, int]:
-    return s.start_byte, s.start_byte + s.bits // 8
-
-
-def make_sensor_frame(profile: SensorProfile, **values: object) -> Frame:
-    """Encode SI values by signal name (every signal required; the counter and status are
-    integers). Out-of-range or non-finite values raise :class:`CommandRangeError`; physical
-    values are rounded to the nearest code."""
-    names = {s.name for s in profile.signals}
-    extra = sorted(set(values) - names)
-    if extra:
-        raise CommandRangeError(f"unknown signal for {profile.name!r}", key=extra[0])
-    out = bytearray(profile.dlc)
-    order: Literal["little", "big"] = (
-        "little" if profile.byte_order == "little_endian" else "big")
-    for s in profile.signals:
-        if s.name not in values:
-            raise CommandRangeError(f"missing value for {profile.name!r}", key=s.name)
-        given = values[s.name]
-        x = _finite_float(given, s.name)
-        if s.name == profile.counter_signal:  # an int counter wraps exactly
-            x = float((given if isinstance(given, int) else int(x)) % (1 << s.bits))
-        elif not s.min <= x <= s.max:
-            raise CommandRangeError(f"{x:g} outside [{s.min:g}, {s.max:g}] {s.unit}",
-                                    key=s.name)
-        raw = round((x - s.offset) / s.scale)
-        lo, hi = s.raw_range
-        raw = min(max(raw, lo), hi)
-        a, b = _sig_bytes(profile, s)
-        out[a:b] = int(raw).to_bytes(b - a, order, signed=s.signed)
-    return Frame(profile.arbitration_id, bytes(out), profile.extended)
+#: :attr:`SignalCodec.kind` of a physical value, the status bit field, the rolling counter
+VALUE, STATUS, COUNTER = 0, 1, 2
+_STRUCT_CODES = {(1, False): "B", (1, True): "b", (2, False): "H", (2, True): "h",
+                 (4, False): "I", (4, True): "i", (8, False): "Q", (8, True): "q"}
+_NO_FLAGS: frozenset[str] = frozenset()
 
 
-class _SensorPlan:
-    """Per-profile constants of a sensor frame (built once per profile object)."""
+class SignalCodec(NamedTuple):
+    """One signal of a sensor frame as a codec uses it: ``si = raw * scale + offset``."""
+
+    name: str
+    start: int  # first byte
+    end: int  # one past the last byte
+    signed: bool
+    kind: int  # VALUE, STATUS or COUNTER
+    scale: float
+    offset: float
+    min: float  # the profile's [min, max] (SI)
+    max: float
+    accept_lo: float  # what a decoder accepts: [min, max] widened by one code
+    accept_hi: float
+    raw_lo: int  # the raw codes the bits can carry
+    raw_hi: int
+    flags: tuple[tuple[int, str], ...]  # status bit -> flag name (a status signal)
+
+
+class SensorCodec:
+    """Both directions of a sensor profile's frame, built once from the profile.
+
+    :meth:`decode` (the driver's receive path) -> :class:`SensorSample`; :meth:`encode` (SI
+    values by name, validated: :func:`make_sensor_frame`); :meth:`raw_code` and
+    :meth:`pack` (the sensor emulator, which saturates instead of refusing).
+    """
 
     def __init__(self, profile: SensorProfile) -> None:
+        self.profile = profile
         self.name = profile.name
         self.arbitration_id = profile.arbitration_id
+        self.extended = profile.extended
         self.dlc = profile.dlc
         order: Literal["little", "big"] = (
             "little" if profile.byte_order == "little_endian" else "big")
         self.order = order
-        # kind: 0 value, 1 status, 2 counter (the counter test first, as in the generic loop)
         sigs = []
         for sg in profile.signals:
-            a, b = _sig_bytes(profile, sg)
-            kind = 2 if sg.name == profile.counter_signal else (
-                1 if sg.name == profile.status_signal else 0)
-            sigs.append((sg.name, a, b, sg.signed, kind, sg.scale, sg.offset,
-                         sg.min - abs(sg.scale), sg.max + abs(sg.scale), sg.min, sg.max,
-                         tuple(sg.flags.items())))
-        self.signals = tuple(sigs)
-        # every signal 1/2/4/8 bytes and inside the frame: one struct.unpack for the raws
-        codes = {(1, False): "B", (1, True): "b", (2, False): "H", (2, True): "h",
-                 (4, False): "I", (4, True): "i", (8, False): "Q", (8, True): "q"}
+            kind = COUNTER if sg.name == profile.counter_signal else (
+                STATUS if sg.name == profile.status_signal else VALUE)
+            lo, hi = sg.raw_range
+            sigs.append(SignalCodec(sg.name, sg.start_byte, sg.start_byte + sg.bits // 8,
+                                    sg.signed, kind, sg.scale, sg.offset, sg.min, sg.max,
+                                    sg.min - abs(sg.scale), sg.max + abs(sg.scale),
+                                    int(lo), int(hi), tuple(sg.flags.items())))
+        #: the signals in the profile's order
+        self.signals: tuple[SignalCodec, ...] = tuple(sigs)
+        #: names of :attr:`SensorSample.values`, in order (every signal but the counter)
+        self.value_names = tuple(s.name for s in sigs if s.kind != COUNTER)
+        # every signal 1/2/4/8 bytes, in byte order, inside the frame: one struct for all
         fmt = "<" if order == "little" else ">"
         pos = 0
         self.struct: struct.Struct | None = None
-        ok = True
-        for _, a, b, signed, *_rest in sorted(sigs, key=lambda x: x[1]):
-            if a < pos or (b - a, signed) not in codes or b > profile.dlc:
-                ok = False
+        for s in sigs:
+            code = _STRUCT_CODES.get((s.end - s.start, s.signed))
+            if s.start < pos or code is None or s.end > profile.dlc:
                 break
-            fmt += "x" * (a - pos) + codes[(b - a, signed)]
-            pos = b
-        if ok and sorted(sigs, key=lambda x: x[1]) == sigs:
+            fmt += "x" * (s.start - pos) + code
+            pos = s.end
+        else:
             self.struct = struct.Struct(fmt + "x" * (profile.dlc - pos))
-        #: names of :attr:`SensorReading.values`, in order (every signal but the counter)
-        self.value_names = tuple(sg[0] for sg in sigs if sg[4] != 2)
-        #: ``decode(data, arbitration_id)`` -> (values in ``value_names`` order, flags,
-        #: counter)
-        self.decode = _sensor_decoder(self)
+        #: ``decode(data, arbitration_id, rx_time_s=0.0)`` -> :class:`SensorSample`: the
+        #: frame's values in SI, each range-checked (:class:`FrameError`, ``reason="range"``,
+        #: naming the first outside its ``[min, max]`` by more than one code), or
+        #: :class:`FrameError` for a wrong id (``"id"``) or length (``"dlc"``)
+        self.decode: Callable[..., SensorSample] = _sensor_decoder(self)
+
+    def raw_code(self, signal: SignalCodec, x: float) -> int:
+        """The raw code of SI value ``x`` (finite): rounded to the nearest code, clamped to
+        what the signal's bits carry."""
+        raw = round((x - signal.offset) / signal.scale)
+        return signal.raw_lo if raw < signal.raw_lo else (
+            signal.raw_hi if raw > signal.raw_hi else raw)
+
+    def pack(self, raws: Sequence[int]) -> bytes:
+        """The frame's bytes from every signal's raw code (profile order, each inside its
+        signal's raw range)."""
+        st = self.struct
+        if st is not None:
+            return st.pack(*raws)
+        buf = bytearray(self.dlc)
+        order = self.order
+        for s, raw in zip(self.signals, raws, strict=True):
+            buf[s.start:s.end] = raw.to_bytes(s.end - s.start, order, signed=s.signed)
+        return bytes(buf)
+
+    def encode(self, values: Mapping[str, object]) -> Frame:
+        """See :func:`make_sensor_frame`."""
+        extra = sorted(set(values) - {s.name for s in self.signals})
+        if extra:
+            raise CommandRangeError(f"unknown signal for {self.name!r}", key=extra[0])
+        raws = []
+        for s in self.signals:
+            if s.name not in values:
+                raise CommandRangeError(f"missing value for {self.name!r}", key=s.name)
+            given = values[s.name]
+            x = _finite_float(given, s.name)
+            if s.kind == COUNTER:  # an int counter wraps exactly
+                bits = 8 * (s.end - s.start)
+                x = float((given if isinstance(given, int) else int(x)) % (1 << bits))
+            elif not s.min <= x <= s.max:
+                raise CommandRangeError(f"{x:g} outside [{s.min:g}, {s.max:g}] "
+                                        f"{self.profile.signal(s.name).unit}", key=s.name)
+            raws.append(self.raw_code(s, x))
+        return Frame(self.arbitration_id, self.pack(raws), self.extended)
+
+    def parse(self, arbitration_id: int, data: bytes) -> SensorReading:
+        """See :func:`parse_sensor_frame`."""
+        sample = self.decode(bytes(data), arbitration_id)
+        return SensorReading(dict(zip(self.value_names, sample.values, strict=True)),
+                             sample.flags, sample.counter)
 
 
-def _sensor_decoder(plan: _SensorPlan) -> Callable[[bytes | bytearray, int], tuple[
-        tuple[float, ...], frozenset[str], int | None]]:
-    """The loop of :func:`parse_sensor_frame` with the plan's constants bound once: the
-    same checks in the same order (the first value out of range is named), the same
-    arithmetic, no dict built."""
-    pname, aid, dlc = plan.name, plan.arbitration_id, plan.dlc
-    st = plan.struct
+def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:
+    """The decoder of a sensor codec, its constants bound once; the common layout (one or
+    two values, then a status and a counter: every exoskeleton sensor profile) in
+    straight-line code."""
+    pname, aid, dlc = codec.name, codec.arbitration_id, codec.dlc
+    st = codec.struct
     unpack = st.unpack if st is not None else None
-    order = plan.order
-    cuts = tuple((sg[1], sg[2], sg[3]) for sg in plan.signals)
+    order = codec.order
+    sigs = codec.signals
+    counter_i = next((i for i, s in enumerate(sigs) if s.kind == COUNTER), None)
+    specs = [(i, s) for i, s in enumerate(sigs) if s.kind != COUNTER]
     from_bytes = int.from_bytes
-    # (raw index, scale, offset, lo, hi, name, vmin, vmax, flag items or None for a value)
-    specs = tuple((i, sg[5], sg[6], sg[7], sg[8], sg[0], sg[9], sg[10],
-                   sg[11] if sg[4] == 1 else None)
-                  for i, sg in enumerate(plan.signals) if sg[4] != 2)
-    counter_i = next((i for i, sg in enumerate(plan.signals) if sg[4] == 2), None)
-    kinds = [sg[4] for sg in plan.signals]
+    kinds = [s.kind for s in sigs]
     n_val = len(kinds) - 2
-    if unpack is not None and n_val in (1, 2) and kinds == [0] * n_val + [1, 2]:
-        return _sensor_decoder_vsc(plan, specs, unpack)
+    if unpack is not None and n_val in (1, 2) and kinds == [VALUE] * n_val + [STATUS,
+                                                                             COUNTER]:
+        return _sensor_decoder_vsc(codec, unpack)
 
-    def decode(data: bytes | bytearray, arbitration_id: int) -> tuple[
-            tuple[float, ...], frozenset[str], int | None]:
+    def decode(data: bytes | bytearray, arbitration_id: int,
+               rx_time_s: float = 0.0) -> SensorSample:
         if arbitration_id != aid:
             raise FrameError(f"id 0x{arbitration_id:X} is not {pname!r} (0x{aid:X})",
                              reason="id")
@@ -777,40 +851,41 @@ def _sensor_decoder(plan: _SensorPlan) -> Callable[[bytes | bytearray, int], tup
         if unpack is not None:
             raws: tuple[int, ...] | list[int] = unpack(data)
         else:
-            raws = [from_bytes(data[a:b], order, signed=sg) for a, b, sg in cuts]
+            raws = [from_bytes(data[s.start:s.end], order, signed=s.signed) for s in sigs]
         vals = []
         flags: set[str] | None = None
-        for i, scale, offset, lo, hi, name, vmin, vmax, flag_items in specs:
+        for i, s in specs:
             raw = raws[i]
-            x = raw * scale + offset
-            if flag_items is not None:
+            x = raw * s.scale + s.offset
+            if s.kind == STATUS:
                 if raw:
-                    for bit, flag in flag_items:
+                    for bit, flag in s.flags:
                         if raw >> bit & 1:
                             if flags is None:
                                 flags = set()
                             flags.add(flag)
-            elif not lo <= x <= hi:
-                raise FrameError(f"{name} = {x:g} outside [{vmin:g}, {vmax:g}]",
-                                 reason="range")
+            elif not s.accept_lo <= x <= s.accept_hi:
+                raise _out_of_range(s, x)
             vals.append(x)
-        return (tuple(vals), frozenset(flags) if flags else _NO_FLAGS,
-                None if counter_i is None else raws[counter_i])
+        return SensorSample(tuple(vals), frozenset(flags) if flags else _NO_FLAGS,
+                            None if counter_i is None else raws[counter_i], rx_time_s)
 
     return decode
 
 
-def _sensor_decoder_vsc(plan: _SensorPlan, specs: tuple[tuple[object, ...], ...],
-                        unpack: Callable[[bytes | bytearray], tuple[int, ...]]) -> Callable[
-        [bytes | bytearray, int], tuple[tuple[float, ...], frozenset[str], int | None]]:
-    """The common layout, one or two value signals then a status and a counter (every
-    exoskeleton sensor profile), in straight-line code: the generic loop's checks and
-    arithmetic in the same order; the flags of each status code computed once."""
-    pname, aid, dlc = plan.name, plan.arbitration_id, plan.dlc
-    values = [cast("tuple[int, float, float, float, float, str, float, float, object]", sp)
-              for sp in specs]
-    _, s_scale, s_offset, *_r, s_items = values[-1]
-    flag_items = cast("tuple[tuple[int, str], ...]", s_items)
+def _out_of_range(s: SignalCodec, x: float) -> FrameError:
+    return FrameError(f"{s.name} = {x:g} outside [{s.min:g}, {s.max:g}]", reason="range")
+
+
+def _sensor_decoder_vsc(codec: SensorCodec, unpack: Callable[[bytes | bytearray],
+                                                            tuple[int, ...]]
+                        ) -> Callable[..., SensorSample]:
+    """One or two value signals then a status and a counter; the flags of each status code
+    computed once."""
+    pname, aid, dlc = codec.name, codec.arbitration_id, codec.dlc
+    sigs = codec.signals
+    status = sigs[-2]
+    s_scale, s_offset, flag_items = status.scale, status.offset, status.flags
     flag_cache: dict[int, frozenset[str]] = {}
 
     def flags_of(raw: int) -> frozenset[str]:
@@ -826,50 +901,51 @@ def _sensor_decoder_vsc(plan: _SensorPlan, specs: tuple[tuple[object, ...], ...]
             raise FrameError(f"id 0x{aid_:X} is not {pname!r} (0x{aid:X})", reason="id")
         raise FrameError(f"{len(data)} bytes, {dlc} expected", reason="dlc")
 
-    def out_of_range(name: str, x: float, vmin: float, vmax: float) -> FrameError:
-        return FrameError(f"{name} = {x:g} outside [{vmin:g}, {vmax:g}]", reason="range")
-
-    _, sc0, of0, lo0, hi0, n0, vmin0, vmax0, _f = values[0]
-    if len(values) == 2:
-        def decode1(data: bytes | bytearray, arbitration_id: int) -> tuple[
-                tuple[float, ...], frozenset[str], int | None]:
+    s0 = sigs[0]
+    sc0, of0, lo0, hi0 = s0.scale, s0.offset, s0.accept_lo, s0.accept_hi
+    if len(sigs) == 3:
+        def decode1(data: bytes | bytearray, arbitration_id: int,
+                    rx_time_s: float = 0.0) -> SensorSample:
             if arbitration_id != aid or len(data) != dlc:
                 check(arbitration_id, data)
             r0, rs, rc = unpack(data)
             x0 = r0 * sc0 + of0
             if not lo0 <= x0 <= hi0:
-                raise out_of_range(n0, x0, vmin0, vmax0)
-            return (x0, rs * s_scale + s_offset), flags_of(rs) if rs else _NO_FLAGS, rc
+                raise _out_of_range(s0, x0)
+            return SensorSample((x0, rs * s_scale + s_offset),
+                                flags_of(rs) if rs else _NO_FLAGS, rc, rx_time_s)
 
         return decode1
-    _, sc1, of1, lo1, hi1, n1, vmin1, vmax1, _f = values[1]
+    s1 = sigs[1]
+    sc1, of1, lo1, hi1 = s1.scale, s1.offset, s1.accept_lo, s1.accept_hi
 
-    def decode2(data: bytes | bytearray, arbitration_id: int) -> tuple[
-            tuple[float, ...], frozenset[str], int | None]:
+    def decode2(data: bytes | bytearray, arbitration_id: int,
+                rx_time_s: float = 0.0) -> SensorSample:
         if arbitration_id != aid or len(data) != dlc:
             check(arbitration_id, data)
         r0, r1, rs, rc = unpack(data)
         x0 = r0 * sc0 + of0
         if not lo0 <= x0 <= hi0:
-            raise out_of_range(n0, x0, vmin0, vmax0)
+            raise _out_of_range(s0, x0)
         x1 = r1 * sc1 + of1
         if not lo1 <= x1 <= hi1:
-            raise out_of_range(n1, x1, vmin1, vmax1)
-        return (x0, x1, rs * s_scale + s_offset), flags_of(rs) if rs else _NO_FLAGS, rc
+            raise _out_of_range(s1, x1)
+        return SensorSample((x0, x1, rs * s_scale + s_offset),
+                            flags_of(rs) if rs else _NO_FLAGS, rc, rx_time_s)
 
     return decode2
+
+
+def make_sensor_frame(profile: SensorProfile, **values: object) -> Frame:
+    """Encode SI values by signal name (every signal required; the counter and status are
+    integers). Out-of-range or non-finite values raise :class:`CommandRangeError`; physical
+    values are rounded to the nearest code. Builds a :class:`SensorCodec` for the call."""
+    return SensorCodec(profile).encode(values)
 
 
 def parse_sensor_frame(profile: SensorProfile, arbitration_id: int,
                        data: bytes) -> SensorReading:
     """Decode a sensor frame into SI values; :class:`FrameError` for a wrong id or length,
-    or a value outside the signal's ``[min, max]`` (``reason="range"``).
-
-    Every value is range-checked on every call; the layout is computed once per profile
-    object (``_SensorPlan``)."""
-    plan = _plan(profile, _SensorPlan)
-    values, flags, counter = plan.decode(bytes(data), arbitration_id)
-    return SensorReading(dict(zip(plan.value_names, values, strict=True)), flags, counter)
-
-
-_NO_FLAGS: frozenset[str] = frozenset()
+    or a value outside the signal's ``[min, max]`` (``reason="range"``). Builds a
+    :class:`SensorCodec` for the call (:attr:`SensorCodec.decode` for repeated use)."""
+    return SensorCodec(profile).parse(arbitration_id, data)

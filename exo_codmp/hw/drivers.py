@@ -14,7 +14,6 @@ import math
 from collections import deque
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import can
 from mypy_extensions import mypyc_attr
@@ -22,13 +21,12 @@ from mypy_extensions import mypyc_attr
 from exo_codmp.errors import ExoCodmpError, InputError
 from exo_codmp.hw.bus import CanNode
 from exo_codmp.hw.codec import (
+    ActuatorCodec,
+    ActuatorState,
     Frame,
     FrameError,
-    _CommandPlan,
-    _plan,
-    _ReplyPlan,
-    _SensorPlan,
-    make_command,
+    SensorCodec,
+    SensorSample,
     make_enter_motor_mode,
     make_exit_motor_mode,
     make_set_zero,
@@ -60,25 +58,6 @@ _POSITIONAL = list(inspect.signature(can.Message.__init__).parameters)[1:9] == [
 @mypyc_attr(native_class=False)  # an exception with a builtin base: a Python class
 class DriverStateError(ExoCodmpError, RuntimeError):
     """A driver call that its state forbids (e.g. a command before enter_motor_mode)."""
-
-
-class ActuatorState(NamedTuple):
-    """Latest reply of an actuator, SI, exoskeleton sign convention, output shaft.
-
-    ``rx_time_s`` is when it was received (caller's time base); ``latency_s`` the time from
-    the matching send to this reply (``None`` for an unsolicited reply). Read it by name.
-    """
-
-    motor_id: int
-    p_rad: float
-    v_rad_s: float
-    tau_nm: float
-    temperature_c: float | None
-    bus_voltage_v: float | None
-    error_code: int | None
-    error_name: str | None
-    rx_time_s: float
-    latency_s: float | None
 
 
 @dataclass
@@ -161,9 +140,9 @@ class ActuatorDriver:
         self._pending: deque[float] = deque()
         self._events = _EventQueue(max_events)
         self._reply_key = (reply_id(profile, self.motor_id), profile.reply_extended)
-        self._reply_plan = _ReplyPlan(profile)
-        self._decode = self._reply_plan.decode
-        self._cmd_plan = _plan(profile, _CommandPlan)
+        #: the profile's codec (both directions), built once
+        self.codec = ActuatorCodec(profile)
+        self._decode = self.codec.decode_reply
         self._cmd_id = profile.command_id_base + self.motor_id
         self._cmd_ext = profile.command_extended
         self._cmd_fast = type(self.motor_id) is int
@@ -184,27 +163,30 @@ class ActuatorDriver:
         return len(msg.data) >= 1 and msg.data[0] == self.motor_id
 
     def on_frame(self, msg: can.Message, now_s: float) -> None:
+        pending = self._pending
+        timeout_s = self.reply_timeout_s
+        latency: float | None = None
+        for sent in pending:  # the send this reply answers: the oldest _expire keeps
+            if not now_s - sent > timeout_s:
+                latency = now_s - sent
+                break
         try:
-            # parse_reply's checks and arithmetic, without building the MotorReply
-            rep = self._decode(msg.data, msg.arbitration_id)
+            rep = self._decode(msg.data, msg.arbitration_id, now_s, latency)
         except FrameError as err:
             self.counters.malformed += 1
             self._events.put(HwEvent(EventKind.MALFORMED_FRAME, now_s, self.name, str(err)))
             return
-        rep_mid = rep[0]
-        if rep_mid != self.motor_id:
+        if rep.motor_id != self.motor_id:
             self.counters.wrong_motor_id += 1
             self._events.put(HwEvent(EventKind.WRONG_MOTOR_ID, now_s, self.name,
-                                     f"byte 0 = {rep_mid}, expected {self.motor_id}",
-                                     code=rep_mid))
+                                     f"byte 0 = {rep.motor_id}, expected {self.motor_id}",
+                                     code=rep.motor_id))
             return
-        pending = self._pending
-        if pending and now_s - pending[0] > self.reply_timeout_s:
+        if pending and now_s - pending[0] > timeout_s:
             self._expire(now_s)
-        latency: float | None = None
         c = self.counters
-        if pending:
-            latency = now_s - pending.popleft()
+        if latency is not None:  # pending[0] is the send it answers
+            pending.popleft()
             c.latency_last_s = latency
             if latency > c.latency_max_s:
                 c.latency_max_s = latency
@@ -213,15 +195,15 @@ class ActuatorDriver:
         else:
             c.unsolicited_replies += 1
         c.replies += 1
-        self.latest = ActuatorState(*rep, now_s, latency)
-        error_code = rep[6]
+        self.latest = rep
+        error_code = rep.error_code
         if error_code is not None:
             if error_code != (self.error_code or 0):
                 kind = EventKind.MOTOR_ERROR if error_code else EventKind.MOTOR_ERROR_CLEARED
-                self._events.put(HwEvent(kind, now_s, self.name, str(rep[7]),
+                self._events.put(HwEvent(kind, now_s, self.name, str(rep.error_name),
                                          code=error_code))
             self.error_code = error_code
-        temperature_c = rep[4]
+        temperature_c = rep.temperature_c
         if temperature_c is not None:
             hot = temperature_c >= self._over_temp_c
             if hot != self.over_temperature:
@@ -330,8 +312,8 @@ class ActuatorDriver:
         if self.in_blackout(now_s):
             self.counters.held_in_blackout += 1
             return False
-        frame = make_command(self.profile, p_rad=p_rad, v_rad_s=v_rad_s, kp=kp, kd=kd,
-                             tau_ff_nm=tau_ff_nm, motor_id=self.motor_id)
+        frame = self.codec.encode_command(p_rad=p_rad, v_rad_s=v_rad_s, kp=kp, kd=kd,
+                                          tau_ff_nm=tau_ff_nm, motor_id=self.motor_id)
         if frame.clamped:
             self.counters.clamped_commands += 1
         ok = self._send(frame, now_s)
@@ -343,11 +325,11 @@ class ActuatorDriver:
     def command_torque(self, now_s: float, tau_ff_nm: object) -> bool:
         """Pure torque mode: ``command(now_s, p_rad=0, v_rad_s=0, kp=0, kd=0,
         tau_ff_nm=tau_ff_nm)``, the same frame, checks and counters, with the four fixed
-        fields encoded once (``_CommandPlan.torque_only_data``; any torque the fast
-        encoding cannot vouch for goes through :meth:`command`)."""
+        fields encoded once (``ActuatorCodec.torque_only_data``; any torque it cannot vouch
+        for goes through :meth:`command`)."""
         if not self.motor_mode:
             raise DriverStateError(f"{self.name}: enter_motor_mode() before command()")
-        data = self._cmd_plan.torque_only_data(tau_ff_nm) if self._cmd_fast else None
+        data = self.codec.torque_only_data(tau_ff_nm) if self._cmd_fast else None
         if data is None:
             return self.command(now_s, p_rad=0.0, v_rad_s=0.0, kp=0.0, kd=0.0,
                                 tau_ff_nm=tau_ff_nm)
@@ -395,16 +377,6 @@ class ActuatorDriver:
             return self._events.drain()
 
 
-class SensorSample(NamedTuple):
-    """Latest valid frame of a sensor: SI ``values`` in the driver's ``value_names`` order,
-    status ``flags``, rolling ``counter`` (None: the profile has none), receive time."""
-
-    values: tuple[float, ...]
-    flags: frozenset[str]
-    counter: int | None
-    rx_time_s: float
-
-
 @dataclass(frozen=True)
 class SensorState:
     """A sensor's latest frame with its values by name (built when asked for)."""
@@ -440,10 +412,11 @@ class SensorDriver:
         self._events = _EventQueue(max_events)
         self._counter_mod = (1 << profile.signal(profile.counter_signal).bits
                              if profile.counter_signal is not None else 0)
-        plan = _plan(profile, _SensorPlan)
-        self._decode = plan.decode
+        #: the profile's codec, built once
+        self.codec = SensorCodec(profile)
+        self._decode = self.codec.decode
         #: names of the entries of ``latest.values`` (every signal but the counter)
-        self.value_names: tuple[str, ...] = plan.value_names
+        self.value_names: tuple[str, ...] = self.codec.value_names
         node.add(self)
 
     @property
@@ -476,14 +449,14 @@ class SensorDriver:
 
     def on_frame(self, msg: can.Message, now_s: float) -> None:
         try:
-            # parse_sensor_frame's checks and arithmetic, without the dict and the reading
-            values, flags, counter = self._decode(msg.data, msg.arbitration_id)
+            sample = self._decode(msg.data, msg.arbitration_id, now_s)
         except FrameError as err:
             self.counters.malformed += 1
             self._events.put(HwEvent(EventKind.MALFORMED_FRAME, now_s, self.name, str(err)))
             return
         prev = self.latest
         c = self.counters
+        counter, flags = sample.counter, sample.flags
         if counter is not None and prev is not None and prev.counter is not None:
             gap = (counter - prev.counter - 1) % self._counter_mod
             if gap:
@@ -500,7 +473,7 @@ class SensorDriver:
             for flag in flags:
                 counts[flag] = counts.get(flag, 0) + 1
         c.frames += 1
-        self.latest = SensorSample(values, flags, counter, now_s)
+        self.latest = sample
 
     def is_stale(self, now_s: float, timeout_s: float) -> bool:
         """True when no valid frame arrived within ``timeout_s`` before ``now_s``."""

@@ -253,27 +253,6 @@ def test_frame_values_with_a_scaled_status(scaled_status_profile: SensorProfile,
     _check_frame_values(scaled_status_profile, data)
 
 
-def test_frame_values_honours_use_codec(monkeypatch: pytest.MonkeyPatch) -> None:
-    import sim_bench.sensors as sensors
-
-    calls: list[str] = []
-
-    def counting(profile: SensorProfile, **values: float) -> codec.Frame:
-        calls.append(profile.name)
-        return codec.make_sensor_frame(profile, **values)
-
-    monkeypatch.setattr(sensors, "make_sensor_frame", counting)
-    prof = load_sensor_profile("foot_insole")
-    a, b = SensorEmulator(prof, "foot"), SensorEmulator(prof, "foot")
-    b.use_codec = True
-    status = a.flag_mask("heel_contact") | a.flag_mask("toe_contact")
-    for k in range(3):
-        ma = a.frame_values([100.0 * k, 7.0], (k + 1) * a.period_s, status)
-        mb = b.frame_values([100.0 * k, 7.0], (k + 1) * b.period_s, status)
-        assert bytes(ma.data) == bytes(mb.data)
-    assert calls == ["foot_insole"] * 3  # b went through the codec, a did not
-
-
 # ------------------------------------------------------------------ walker, plant, firmware
 @settings(max_examples=30)
 @given(phase=st.floats(-50.0, 50.0), amp=st.floats(0.5, 1.4), w=st.floats(0.0, 1.0),

@@ -15,10 +15,11 @@ from hypothesis import strategies as st
 from exo_codmp.errors import InputError
 from exo_codmp.hw import codec, list_profiles, load_actuator_profile
 from sim_bench.bench import Bench
-from sim_bench.firmware import FIRMWARE_DT_S, ActuatorEmulator, FastCodec, FirmwareParams
+from sim_bench.firmware import FIRMWARE_DT_S, ActuatorEmulator, FirmwareParams
 from sim_bench.scenario import load_scenario
 
 GOLDEN = Path(__file__).resolve().parents[1] / "hw" / "golden"
+PROFILES = Path(__file__).resolve().parents[2] / "hw" / "can_profiles"
 ACTUATORS = [p.name for p in list_profiles() if p.kind == "actuator"]
 
 
@@ -36,13 +37,11 @@ def _golden(name: str) -> dict:
     return json.loads(path.read_text())
 
 
-@pytest.mark.parametrize("use_codec", [False, True], ids=["fast", "codec"])
 @pytest.mark.parametrize("name", ACTUATORS)
-def test_golden_commands_decode_into_the_emulator_setpoints(name: str, use_codec: bool) -> None:
+def test_golden_commands_decode_into_the_emulator_setpoints(name: str) -> None:
     prof = load_actuator_profile(name)
     gold = _golden(name)
     emu = ActuatorEmulator(prof)
-    emu.use_codec = use_codec
     enter = gold["enter_motor_mode"]
     out = emu.on_frame(_msg(enter["id"], enter["data"], enter["extended"]), 0.0)
     assert len(out) == 1 and emu.motor_mode
@@ -64,9 +63,8 @@ def test_golden_commands_decode_into_the_emulator_setpoints(name: str, use_codec
     assert n >= 4
 
 
-@pytest.mark.parametrize("use_codec", [False, True], ids=["fast", "codec"])
 @pytest.mark.parametrize("name", ACTUATORS)
-def test_golden_replies_are_what_the_emulator_sends(name: str, use_codec: bool) -> None:
+def test_golden_replies_are_what_the_emulator_sends(name: str) -> None:
     prof = load_actuator_profile(name)
     gold = _golden(name)
     n = 0
@@ -76,7 +74,6 @@ def test_golden_replies_are_what_the_emulator_sends(name: str, use_codec: bool) 
         n += 1
         inp = case["inputs"]
         emu = ActuatorEmulator(prof, motor_id=inp["motor_id"])
-        emu.use_codec = use_codec
         emu.set_kinematics(inp["p_rad"], inp["v_rad_s"])
         emu.tau_nm = inp["tau_nm"]
         if inp.get("temperature_c") is not None:
@@ -97,34 +94,25 @@ def test_golden_replies_are_what_the_emulator_sends(name: str, use_codec: bool) 
 @pytest.mark.parametrize("name", ACTUATORS)
 @settings(max_examples=40)
 @given(data=st.binary(min_size=8, max_size=8))
-def test_fast_decoder_equals_parse_command(name: str, data: bytes) -> None:
-    prof = load_actuator_profile(name)
-    fast = FastCodec(prof).decode(data)
-    ref = codec.parse_command(prof, codec.command_id(prof), data)
-    if isinstance(ref, codec.SpecialCommand):
-        assert fast is ref.kind
-    else:
-        assert isinstance(fast, codec.MotorCommand)
-        assert (fast.p_rad, fast.v_rad_s, fast.kp, fast.kd, fast.tau_ff_nm) == (
-            ref.p_rad, ref.v_rad_s, ref.kp, ref.kd, ref.tau_ff_nm)
+def test_any_command_bytes_set_what_cantools_decodes(name: str, data: bytes) -> None:
+    # the independent check: the project's DBC decoded by cantools (within one LSB; a DBC
+    # cannot tell the special frames apart, they are recognised by their bytes)
+    import cantools
 
-
-@pytest.mark.parametrize("name", ACTUATORS)
-@settings(max_examples=40)
-@given(p=st.floats(-20, 20), v=st.floats(-80, 80), tau=st.floats(-200, 200),
-       temp=st.floats(-30, 150), code=st.integers(0, 255), mid=st.integers(0, 255))
-def test_fast_reply_equals_make_reply(name: str, p: float, v: float, tau: float, temp: float,
-                                      code: int, mid: int) -> None:
     prof = load_actuator_profile(name)
-    rid, data = FastCodec(prof).encode_reply(motor_id=mid, p_rad=p, v_rad_s=v, tau_nm=tau,
-                                             temperature_c=temp, error_code=code,
-                                             bus_voltage_v=24.0)
-    ref = codec.make_reply(
-        prof, motor_id=mid, p_rad=p, v_rad_s=v, tau_nm=tau,
-        temperature_c=temp if prof.byte6 == "temperature" else None,
-        bus_voltage_v=24.0 if prof.byte6 == "bus_voltage" else None,
-        error_code=code if prof.byte7 == "error_code" else 0)
-    assert (rid, data) == (ref.arbitration_id, ref.data)
+    db = cantools.database.load_file(str(PROFILES / f"{name}.dbc"))
+    emu = ActuatorEmulator(prof)
+    emu.on_frame(codec.make_enter_motor_mode(prof).to_message(), 0.0)
+    out = emu.on_frame(_msg(codec.command_id(prof), data, prof.command_extended), 0.001)
+    assert len(out) == 1
+    if data in codec.SPECIAL_PAYLOADS.values():
+        return
+    ref = db.get_message_by_frame_id(codec.command_id(prof)).decode(data)
+    for attr, sig, f in (("p_des", "p_des_rad", "p"), ("v_des", "v_des_rad_s", "v"),
+                         ("kp", "kp_nm_per_rad", "kp"), ("kd", "kd_nm_s_per_rad", "kd"),
+                         ("t_ff", "tau_ff_nm", "t")):
+        step = codec.lsb(*prof.field_range(f), 16 if f == "p" else 12)
+        assert abs(getattr(emu, attr) - ref[sig]) <= 1e-9 + 1e-6 * step, (attr, sig)
 
 
 @pytest.mark.parametrize("name", ACTUATORS)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -13,23 +14,35 @@ from exo_codmp.hw import codec, list_profiles, load_sensor_profile
 from sim_bench.sensors import SensorEmulator
 
 SENSORS = [p.name for p in list_profiles() if p.kind == "sensor"]
+PROFILES = Path(__file__).resolve().parents[2] / "hw" / "can_profiles"
 
 
 @pytest.mark.parametrize("name", SENSORS)
 @settings(max_examples=40)
 @given(data=st.data())
-def test_fast_encoder_equals_make_sensor_frame(name: str, data: st.DataObject) -> None:
+def test_emulated_frame_is_what_cantools_decodes(name: str, data: st.DataObject) -> None:
+    # the independent check: the project's DBC decoded by cantools (values within half a
+    # code: the emulator rounds to the nearest code, as a DBC does)
+    import cantools
+
     prof = load_sensor_profile(name)
+    db = cantools.database.load_file(str(PROFILES / f"{name}.dbc"))
     emu = SensorEmulator(prof, "x")
-    values: dict[str, float] = {}
-    for s in prof.signals:
-        if s.name == prof.counter_signal:
-            values[s.name] = float(data.draw(st.integers(0, 10_000)))
-        elif s.name == prof.status_signal:
-            values[s.name] = float(data.draw(st.integers(0, 255)))
-        else:
-            values[s.name] = data.draw(st.floats(s.min, s.max, allow_nan=False))
-    assert emu.encode(values) == codec.make_sensor_frame(prof, **values).data
+    flags = sorted(set().union(*(s.flags.values() for s in prof.signals)))
+    values = {n: data.draw(st.floats(prof.signal(n).min, prof.signal(n).max,
+                                     allow_nan=False)) for n in emu.signal_names
+              if n != prof.status_signal}
+    names = data.draw(st.lists(st.sampled_from(flags), max_size=3)) if flags else []
+    msg = emu.frame(values, emu.period_s, flags=names)
+    got = db.get_message_by_frame_id(prof.arbitration_id).decode(bytes(msg.data),
+                                                                 decode_choices=False)
+    for n, x in values.items():
+        assert abs(got[n] - x) <= abs(prof.signal(n).scale) * 0.5000001, n
+    if prof.counter_signal is not None:
+        assert got[prof.counter_signal] == 1
+    if prof.status_signal is not None:
+        bits = prof.signal(prof.status_signal).flags
+        assert got[prof.status_signal] == sum(1 << b for b, f in bits.items() if f in names)
 
 
 def test_frames_carry_rate_counter_flags_and_saturate() -> None:

@@ -78,10 +78,12 @@ def sensor_cases(p: SensorProfile) -> dict[str, dict[str, float]]:
     return {"zero": zero, "min": lo, "max": hi, "typical": mid}
 
 
-def _reply_dict(r: Any) -> dict[str, Any]:
-    return {k: getattr(r, k) for k in ("motor_id", "p_rad", "v_rad_s", "tau_nm",
-                                       "temperature_c", "bus_voltage_v", "error_code",
-                                       "error_name", "dlc")}
+def _reply_dict(r: Any, dlc: int) -> dict[str, Any]:
+    out = {k: getattr(r, k) for k in ("motor_id", "p_rad", "v_rad_s", "tau_nm",
+                                      "temperature_c", "bus_voltage_v", "error_code",
+                                      "error_name")}
+    out["dlc"] = dlc  # the length decoded (the golden files record it)
+    return out
 
 
 def compute() -> dict[str, Any]:
@@ -103,7 +105,7 @@ def compute() -> dict[str, Any]:
                                             "data": f.data.hex(" ")}
             for name, kw in reply_cases(prof).items():
                 f = make_reply(prof, **kw)
-                decoded = {str(n): _reply_dict(parse_reply(prof, f.data[:n], f.arbitration_id))
+                decoded = {str(n): _reply_dict(parse_reply(prof, f.data[:n], f.arbitration_id), n)
                            for n in prof.reply_accept_dlc if n <= len(f.data)}
                 entry[f"reply_{name}"] = {"inputs": kw, "id": f.arbitration_id,
                                           "extended": f.is_extended_id,

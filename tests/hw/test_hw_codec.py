@@ -157,7 +157,7 @@ def test_reply_lengths_6_7_8(name: str) -> None:
             assert ei.value.reason == "dlc"
             continue
         r = parse_reply(p, data, full.arbitration_id)
-        assert r.dlc == n and r.motor_id == 1
+        assert r.motor_id == 1
         assert abs(r.p_rad - 1.0) <= lsb(*p.p_range_rad, 16)
         assert abs(r.v_rad_s + 2.0) <= lsb(*p.v_range_rad_s, 12)
         assert abs(r.tau_nm - 3.0) <= lsb(*p.t_range_nm, 12)
@@ -408,6 +408,7 @@ def test_any_bytes_decode_or_raise_frame_error(data: bytes, arb: int, which: str
             out = fn()
         except FrameError:
             continue
-        values = [v for v in dataclasses.asdict(out).values() if isinstance(v, float)]
+        fields = out._asdict() if isinstance(out, tuple) else dataclasses.asdict(out)
+        values = [v for v in fields.values() if isinstance(v, float)]
         values += list(getattr(out, "values", {}).values())
         assert all(math.isfinite(v) for v in values)

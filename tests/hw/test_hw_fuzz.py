@@ -113,7 +113,7 @@ def check_reply(name: str, data: bytes, arb: int) -> str:
         assert err.reason in ("dlc", "id", "motor_id", "range")
         return f"FrameError({err.reason})"
     d = p.axis_direction
-    assert len(data) in p.reply_accept_dlc and r.dlc == len(data)
+    assert len(data) in p.reply_accept_dlc
     assert 0 <= r.motor_id <= 255
     assert _inside(d * r.p_rad, *p.p_range_rad), r
     assert _inside(d * r.v_rad_s, *p.v_range_rad_s), r
