@@ -68,13 +68,21 @@ def main() -> int:
                                                              counter=1), n),
         "parse_sensor_frame": _time(lambda: parse_sensor_frame(sens, 0x110, sf.data), n),
     }
-    # the drivers' receive paths (decode + state + counters, no bus) and the pure-torque
-    # command encoding of the runtime (p = v = kp = kd = 0)
+    # the codec objects a driver or emulator keeps (built once per profile), the pure-torque
+    # command encoding of the runtime (p = v = kp = kd = 0), the drivers' receive paths
+    # (decode + state + counters, no bus)
     from exo_codmp.hw import SensorDriver
-    from exo_codmp.hw.codec import _CommandPlan
+    from exo_codmp.hw.codec import ActuatorCodec, SensorCodec
 
-    plan = _CommandPlan(prof)
-    results["torque_only_encode"] = _time(lambda: plan.torque_only_data(2.0), n)
+    ac, sc = ActuatorCodec(prof), SensorCodec(sens)
+    results["codec.encode_command"] = _time(lambda: ac.encode_command(
+        p_rad=0.4, v_rad_s=-1.0, kp=40.0, kd=1.0, tau_ff_nm=2.0), n)
+    results["codec.decode_reply"] = _time(lambda: ac.decode_reply(rep.data, 0), n)
+    results["codec.command_fields"] = _time(lambda: ac.command_fields(cmd.data), n)
+    results["codec.reply_data"] = _time(lambda: ac.reply_data(1, 0.4, -1.0, 2.0, 35.0, 0, 24.0),
+                                        n)
+    results["codec.sensor_decode"] = _time(lambda: sc.decode(sf.data, 0x110), n)
+    results["torque_only_encode"] = _time(lambda: ac.torque_only_data(2.0), n)
     host = can.Bus(interface="virtual", channel="bench_on_frame")
     node = CanNode(host)
     act = ActuatorDriver(node, prof)

@@ -10,13 +10,14 @@ by arbitration id to the drivers registered on it. Two modes:
   exception there is caught, counted, queued as an event and re-raised in the caller's
   thread by ``check()`` -- reception continues (it never dies silently).
 
-On python-can's ``udp_multicast`` bus, ``poll`` and ``send`` take a direct path to the bus's
-socket (one non-blocking ``recv``/``sendto`` system call per frame and python-can's own
-msgpack wire format, instead of ``select`` + ``recvmsg`` and python-can's per-call
-bookkeeping): the same frames, the same checks (``can.Message(check=True)``), the same
-errors, about a third less per poll (docs/runtime.md, "Real time over udp_multicast"). The
-kernel receive timestamp is not read: frames are stamped with ``now_s``, as on every other
-bus. :meth:`CanNode.prefetch` is ``poll`` for the idle part of a control period.
+On python-can's ``udp_multicast`` bus, ``poll`` reads the bus's socket directly
+(:class:`_UdpReceiver`: one non-blocking ``recv`` system call per frame through the bus's
+public ``fileno()``, decoded by python-can's own ``udp_multicast.utils.unpack_message``,
+instead of ``select`` + ``recvfrom`` + a timestamp ``ioctl``): the same frames, the same
+checks, the same errors, about a third less per poll (docs/runtime.md, "Real time over
+udp_multicast"). A bus with filters set is read through ``bus.recv`` (python-can applies
+them). Frames are stamped with ``now_s``, as on every other bus. :meth:`CanNode.prefetch`
+is ``poll`` for the idle part of a control period.
 
 Send failures (``can.CanOperationError``: full TX queue / ENOBUFS, bus down) are counted and
 raised as :class:`BusError` in the caller's thread (``send_errors="raise"``, default), or
@@ -28,6 +29,7 @@ on send sets ``bus_off``.
 from __future__ import annotations
 
 import errno
+import os
 import socket
 import threading
 from collections import deque
@@ -184,63 +186,67 @@ def open_udp_multicast_bus(channel: str | None = None, **kwargs: Any) -> can.Bus
     return open_bus(interface="udp_multicast", channel=channel, **kwargs)
 
 
-class _UdpFastPath:
-    """Direct access to a python-can ``UdpMulticastBus`` socket (see the module docstring).
+#: Bytes read per datagram: python-can's own ``max_buffer`` default (a CAN FD frame's
+#: msgpack record is under 200 bytes).
+_UDP_MAX_DATAGRAM = 4096
 
-    Built only for the exact class (a subclass may override ``recv``/``send``) with the
-    private attributes this python-can version has; otherwise :func:`_udp_fast_path`
-    returns None and the node uses ``bus.recv``/``bus.send`` as for any bus.
+
+class _UdpReceiver:
+    """Receiving from a python-can ``UdpMulticastBus`` straight from its socket.
+
+    Built only for that exact class (a subclass may override ``recv``) through its public
+    API: ``fileno()`` (duplicated, so closing this never closes the bus's socket),
+    ``protocol`` and ``can.interfaces.udp_multicast.utils.unpack_message``. What
+    ``bus.recv(timeout=0)`` gives, per datagram: the record unpacked with
+    ``can.Message(check=True)`` (an undecodable one raises ``CanOperationError("could not
+    unpack received message")``), an FD frame dropped on a non-FD bus. It reads on past a
+    dropped frame where python-can returns None. Pinned against python-can's own ``recv``
+    in tests/hw/test_hw_bus_udp.py (measured: benchmarks/realtime_udp.py).
     """
 
-    __slots__ = ("dest", "fd", "max_buffer", "packer", "sock", "unpackb")
+    __slots__ = ("fd", "sock", "unpack")
 
-    def __init__(self, sock: socket.socket, dest: Any, max_buffer: int, fd: bool) -> None:
-        import msgpack
+    def __init__(self, sock: socket.socket, fd: bool) -> None:
+        from can.interfaces.udp_multicast.utils import unpack_message
 
         self.sock = sock
-        self.dest = dest
-        self.max_buffer = int(max_buffer)
         self.fd = fd
-        self.unpackb = msgpack.unpackb
-        self.packer = msgpack.Packer(use_bin_type=True)
+        self.unpack = unpack_message
 
-    def pack(self, msg: can.Message) -> bytes:
-        """python-can's ``udp_multicast.utils.pack_message``, byte for byte."""
-        return self.packer.pack({
-            "timestamp": msg.timestamp,
-            "arbitration_id": msg.arbitration_id,
-            "is_extended_id": msg.is_extended_id,
-            "is_remote_frame": msg.is_remote_frame,
-            "is_error_frame": msg.is_error_frame,
-            "channel": msg.channel,
-            "dlc": msg.dlc,
-            "data": msg.data,
-            "is_fd": msg.is_fd,
-            "bitrate_switch": msg.bitrate_switch,
-            "error_state_indicator": msg.error_state_indicator,
-        })
+    def receive(self, now_s: float) -> can.Message | None:
+        """The next frame waiting, stamped ``now_s`` (None: none waits)."""
+        while True:
+            try:
+                data = self.sock.recv(_UDP_MAX_DATAGRAM, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError):
+                return None
+            try:
+                msg = self.unpack(data, replace={"timestamp": now_s}, check=True)
+            except Exception as err:  # as python-can's own recv words it
+                raise can.CanOperationError("could not unpack received message") from err
+            if self.fd or not msg.is_fd:
+                return msg
+
+    def close(self) -> None:
+        self.sock.close()
 
 
-def _udp_fast_path(bus: can.BusABC) -> _UdpFastPath | None:
+def _udp_receiver(bus: can.BusABC) -> _UdpReceiver | None:
     try:
         from can.interfaces.udp_multicast import UdpMulticastBus
     except ImportError:  # pragma: no cover - python-can without the interface
         return None
     if type(bus) is not UdpMulticastBus or not hasattr(socket, "MSG_DONTWAIT"):
         return None
-    mc = getattr(bus, "_multicast", None)
-    sock = getattr(mc, "_socket", None)
-    dest = getattr(mc, "_send_destination", None)
-    max_buffer = getattr(mc, "max_buffer", None)
-    if not isinstance(sock, socket.socket) or dest is None or not isinstance(max_buffer, int):
-        return None
     try:
         fd = bus.protocol is can.CanProtocol.CAN_FD
-    except (AttributeError, NotImplementedError):  # pragma: no cover - older python-can
+        sock = socket.socket(fileno=os.dup(bus.fileno()))
+    except (AttributeError, NotImplementedError, OSError):  # pragma: no cover
         return None
     try:
-        return _UdpFastPath(sock, dest, max_buffer, fd)
+        return _UdpReceiver(sock, fd)
     except ImportError:  # pragma: no cover - msgpack is required by the interface itself
+        sock.close()
         return None
 
 
@@ -323,9 +329,9 @@ class CanNode:
         self._stop = threading.Event()
         self._failure: BaseException | None = None
         self._closed = False
-        self._udp = _udp_fast_path(bus)
+        self._udp = _udp_receiver(bus)
         self._deferred: BusError | None = None  # a prefetch() failure, raised by poll()
-        #: ids with exactly one handler (``poll``'s fast path for a data frame)
+        #: ids with exactly one handler (the common case of ``dispatch``)
         self._solo: dict[tuple[int, bool], FrameHandler] = {}
         #: ``bus.state`` is python-can's base property, which always answers ACTIVE: the
         #: per-poll state check can tell nothing and is skipped
@@ -384,19 +390,12 @@ class CanNode:
         else:
             msg = frame
         try:
-            udp = self._udp
-            if udp is None:
-                self.bus.send(msg, timeout=0)
-            else:
-                if msg.is_fd and not udp.fd:
-                    raise can.CanOperationError(
-                        "cannot send FD message over bus with CAN FD disabled")
-                # python-can: pack_message + sendto with the socket timeout set to 0
-                udp.sock.sendto(udp.pack(msg), socket.MSG_DONTWAIT, udp.dest)
+            self.bus.send(msg, timeout=0)
         except (can.CanError, OSError) as err:
             with self._lock:
                 self.counters.tx_errors += 1
-                code = getattr(err, "errno", None) or getattr(err, "error_code", None)
+                code = (getattr(err, "errno", None) or getattr(err, "error_code", None)
+                        or getattr(err.__cause__, "errno", None))  # python-can wraps OSError
                 if code in (errno.ENETDOWN, errno.ENODEV):
                     self.bus_off = True
                     self.emit(HwEvent(EventKind.BUS_OFF, now_s, "bus", str(err)))
@@ -427,43 +426,46 @@ class CanNode:
     def dispatch(self, msg: can.Message, now_s: float) -> None:
         """Hand one received frame to its driver (or count it); never raises."""
         with self._lock:
-            self.counters.rx_frames += 1
-            if msg.is_error_frame:
-                self.counters.error_frames += 1
-                self.emit(HwEvent(EventKind.ERROR_FRAME, now_s, "bus",
-                                  f"error class 0x{msg.arbitration_id:X}",
-                                  code=msg.arbitration_id))
-                if msg.arbitration_id & CAN_ERR_BUSOFF:
-                    self.bus_off = True
-                    self.emit(HwEvent(EventKind.BUS_OFF, now_s, "bus", "bus-off error frame"))
-                elif msg.arbitration_id & CAN_ERR_RESTARTED:
-                    self.bus_off = False
-                return
-            if msg.is_remote_frame:
-                self.counters.remote_frames += 1
-                return
-            key = (msg.arbitration_id, bool(msg.is_extended_id))
+            self._deliver(msg, now_s)
+
+    def _deliver(self, msg: can.Message, now_s: float) -> None:
+        """:meth:`dispatch` with the node's lock held (``poll`` holds it over a drain)."""
+        self.counters.rx_frames += 1
+        if msg.is_error_frame:
+            self.counters.error_frames += 1
+            self.emit(HwEvent(EventKind.ERROR_FRAME, now_s, "bus",
+                              f"error class 0x{msg.arbitration_id:X}",
+                              code=msg.arbitration_id))
+            if msg.arbitration_id & CAN_ERR_BUSOFF:
+                self.bus_off = True
+                self.emit(HwEvent(EventKind.BUS_OFF, now_s, "bus", "bus-off error frame"))
+            elif msg.arbitration_id & CAN_ERR_RESTARTED:
+                self.bus_off = False
+            return
+        if msg.is_remote_frame:
+            self.counters.remote_frames += 1
+            return
+        key = (msg.arbitration_id, bool(msg.is_extended_id))
+        handler = self._solo.get(key)  # the one handler of the id (the common case)
+        if handler is None:
             handlers = self._handlers.get(key)
-            if not handlers:
-                if key in self._tx_ids:
-                    self.counters.echo_frames += 1
-                else:
-                    self.counters.unknown_id += 1
+            if handlers:
+                handler = next((h for h in handlers if h.claims(msg)), handlers[0])
+            elif key in self._tx_ids:
+                self.counters.echo_frames += 1
             else:
-                handler = handlers[0]
-                if len(handlers) > 1:
-                    handler = next((h for h in handlers if h.claims(msg)), handler)
-                try:
-                    handler.on_frame(msg, now_s)
-                except Exception as err:  # a driver bug must not stop reception
-                    self.counters.handler_errors += 1
-                    self.emit(HwEvent(EventKind.HANDLER_FAILED, now_s, handler.name,
-                                      repr(err)))
-            if self.listeners:  # after the driver: a listener sees the state already updated
-                copy = can.Message(timestamp=now_s, arbitration_id=msg.arbitration_id,
-                                   is_extended_id=msg.is_extended_id, data=msg.data,
-                                   dlc=msg.dlc, is_rx=True, channel=msg.channel)
-                self._to_listeners(copy)
+                self.counters.unknown_id += 1
+        if handler is not None:
+            try:
+                handler.on_frame(msg, now_s)
+            except Exception as err:  # a driver bug must not stop reception
+                self.counters.handler_errors += 1
+                self.emit(HwEvent(EventKind.HANDLER_FAILED, now_s, handler.name, repr(err)))
+        if self.listeners:  # after the driver: a listener sees the state already updated
+            copy = can.Message(timestamp=now_s, arbitration_id=msg.arbitration_id,
+                               is_extended_id=msg.is_extended_id, data=msg.data,
+                               dlc=msg.dlc, is_rx=True, channel=msg.channel)
+            self._to_listeners(copy)
 
     def _check_state(self, now_s: float) -> None:
         try:
@@ -490,23 +492,21 @@ class CanNode:
         if deferred is not None:
             self._deferred = None
             raise deferred
-        if self._udp is not None:
-            return self._poll_udp(self._udp, now_s, max_frames)
+        udp = self._udp
+        if udp is not None and self.bus.filters:
+            udp = None  # python-can applies the filters in its recv
         recv = self.bus.recv
-        dispatch = self.dispatch
-        # no reader thread (checked above) and no listener: a data frame on an id with one
-        # handler goes straight to it (what ``dispatch`` does for it, without the call and
-        # the checks that cannot apply); the lock (re-entrant, as ``dispatch`` takes it) is
-        # held over the whole drain instead of once per frame: every handler still runs
-        # with it held, and ``recv(timeout=0)`` does not block
-        solo = None if self.listeners else self._solo
+        deliver = self._deliver
         counters = self.counters
         limit = -1 if max_frames is None else max(0, max_frames)
         n = 0
+        # the lock (re-entrant, as ``dispatch`` takes it) is held over the whole drain
+        # instead of once per frame: every handler still runs with it held, and neither
+        # receive blocks
         with self._lock:
             while n != limit:
                 try:
-                    msg = recv(timeout=0)
+                    msg = recv(timeout=0) if udp is None else udp.receive(now_s)
                 except (can.CanError, OSError) as err:
                     counters.rx_errors += 1
                     self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
@@ -514,18 +514,7 @@ class CanNode:
                 if msg is None:
                     break
                 n += 1
-                if solo is not None and not (msg.is_error_frame or msg.is_remote_frame):
-                    handler = solo.get((msg.arbitration_id, msg.is_extended_id))
-                    if handler is not None:
-                        counters.rx_frames += 1
-                        try:
-                            handler.on_frame(msg, now_s)
-                        except Exception as err:  # a driver bug must not stop reception
-                            counters.handler_errors += 1
-                            self.emit(HwEvent(EventKind.HANDLER_FAILED, now_s,
-                                              handler.name, repr(err)))
-                        continue
-                dispatch(msg, now_s)
+                deliver(msg, now_s)
         if not self._static_state:
             self._check_state(now_s)
         return n
@@ -551,43 +540,6 @@ class CanNode:
         except BusError as err:
             self._deferred = err
             return 0
-
-    def _poll_udp(self, udp: _UdpFastPath, now_s: float, max_frames: int | None) -> int:
-        """``poll`` on a udp_multicast bus: what ``bus.recv(timeout=0)`` does per frame
-        (unpack python-can's msgpack record, ``can.Message(check=True)``, drop FD frames on a
-        non-FD bus, apply the bus's filters), with one non-blocking ``recv`` system call."""
-        recv = udp.sock.recv
-        size = udp.max_buffer
-        unpackb = udp.unpackb
-        bus = self.bus
-        n = 0
-        while max_frames is None or n < max_frames:
-            try:
-                data = recv(size, socket.MSG_DONTWAIT)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as err:
-                self.counters.rx_errors += 1
-                self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
-                raise BusError(f"receive failed: {err}") from err
-            try:
-                fields = unpackb(data, raw=False)
-                fields["timestamp"] = now_s
-                msg = can.Message(check=True, **fields)
-            except Exception as err:  # python-can: CanOperationError("could not unpack ...")
-                self.counters.rx_errors += 1
-                self.emit(HwEvent(EventKind.RX_FAILED, now_s, "bus", repr(err)))
-                raise BusError(f"receive failed: could not unpack received message: "
-                               f"{err!r}") from err
-            n += 1
-            if msg.is_fd and not udp.fd:
-                continue  # python-can drops it too (counted as taken off the bus)
-            if bus._filters and not bus._matches_filters(msg):
-                continue
-            self.dispatch(msg, now_s)
-        if not self._static_state:
-            self._check_state(now_s)
-        return n
 
     # -- threaded mode -------------------------------------------------------------
     def start(self, clock: Callable[[], float], *, recv_timeout_s: float = 0.01) -> None:
@@ -659,6 +611,8 @@ class CanNode:
                 lst.stop()
             except Exception:
                 self.counters.handler_errors += 1
+        if self._udp is not None:
+            self._udp.close()
         if self.owns_bus:
             self.bus.shutdown()
 

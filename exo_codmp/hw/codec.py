@@ -3,7 +3,8 @@
 One codec object per profile, both directions (cantools style): :class:`ActuatorCodec`
 (commands and replies) and :class:`SensorCodec` (a sensor's frame), built once from the
 profile by whoever encodes or decodes repeatedly (the drivers, the bench's emulators); the
-module functions ``make_*`` / ``parse_*`` build one per call. A decoded reply is an
+module functions ``make_*`` / ``parse_*`` use :func:`actuator_codec` / :func:`sensor_codec`
+(the codec of a profile object, kept for the few profiles used last). A decoded reply is an
 :class:`ActuatorState`, a decoded sensor frame a :class:`SensorSample`: the very objects
 the drivers keep.
 
@@ -63,6 +64,7 @@ __all__ = [
     "SignalCodec",
     "SpecialCommand",
     "SpecialKind",
+    "actuator_codec",
     "command_id",
     "float_to_uint",
     "make_command",
@@ -75,6 +77,7 @@ __all__ = [
     "parse_reply",
     "parse_sensor_frame",
     "reply_id",
+    "sensor_codec",
     "uint_encoder",
     "uint_to_float",
 ]
@@ -343,9 +346,9 @@ class ActuatorCodec:
     Host side: :meth:`encode_command` (and :meth:`torque_only_data`, the runtime's pure
     torque mode), :meth:`decode_reply`. Device side (the firmware emulator):
     :meth:`command_fields` / :meth:`parse_command`, :meth:`reply_data` /
-    :meth:`encode_reply`. The module functions ``make_command``, ``parse_reply``, ... build
-    one per call; a driver or emulator builds one and keeps it. Every value is checked on
-    every call.
+    :meth:`encode_reply`. The module functions ``make_command``, ``parse_reply``, ... use
+    :func:`actuator_codec`; a driver or emulator builds one and keeps it. Every value is
+    checked on every call.
     """
 
     def __init__(self, profile: ActuatorProfile) -> None:
@@ -626,6 +629,26 @@ def _reply_shifts(profile: ActuatorProfile) -> list[tuple[int, int]]:
     return out
 
 
+_RECENT = 8
+_recent_actuators: list[tuple[ActuatorProfile, ActuatorCodec]] = []
+_recent_sensors: list[tuple[SensorProfile, SensorCodec]] = []
+
+
+def actuator_codec(profile: ActuatorProfile) -> ActuatorCodec:
+    """The codec of ``profile``: built once per profile object and kept for the last few
+    profiles used (looked up by identity, holding the profile, so an id is never reused
+    for another), so that the module functions cost what the codec's methods cost. Code
+    that keeps a profile may as well keep its codec."""
+    for prof, codec in _recent_actuators:
+        if prof is profile:
+            return codec
+    codec = ActuatorCodec(profile)
+    if len(_recent_actuators) >= _RECENT:
+        del _recent_actuators[0]
+    _recent_actuators.append((profile, codec))
+    return codec
+
+
 def make_command(
     profile: ActuatorProfile,
     *,
@@ -655,16 +678,16 @@ def make_command(
         its maximum, torque within 3 LSB of it) gets one LSB less damping (``"kd"`` in
         ``Frame.clamped``).
 
-    Builds an :class:`ActuatorCodec` for the call: code that sends repeatedly keeps one.
+    ``actuator_codec(profile).encode_command(...)``.
     """
-    return ActuatorCodec(profile).encode_command(p_rad=p_rad, v_rad_s=v_rad_s, kp=kp, kd=kd,
+    return actuator_codec(profile).encode_command(p_rad=p_rad, v_rad_s=v_rad_s, kp=kp, kd=kd,
                                                  tau_ff_nm=tau_ff_nm, motor_id=motor_id)
 
 
 def parse_reply(profile: ActuatorProfile, data: bytes, arbitration_id: int) -> ActuatorState:
     """Decode a 6/7/8-byte state reply (any length in ``reply.accept_dlc``); see
     :attr:`ActuatorCodec.decode_reply` (``rx_time_s`` 0.0, ``latency_s`` None)."""
-    return ActuatorCodec(profile).decode_reply(bytes(data), arbitration_id)
+    return actuator_codec(profile).decode_reply(bytes(data), arbitration_id)
 
 
 def parse_command(profile: ActuatorProfile, arbitration_id: int,
@@ -675,7 +698,7 @@ def parse_command(profile: ActuatorProfile, arbitration_id: int,
     values in the exoskeleton's convention. Raises :class:`FrameError` for a DLC other than
     8 or an id below ``command_id_base`` / beyond 255 motors.
     """
-    return ActuatorCodec(profile).parse_command(arbitration_id, data)
+    return actuator_codec(profile).parse_command(arbitration_id, data)
 
 
 def make_reply(
@@ -695,7 +718,7 @@ def make_reply(
     :class:`CommandRangeError`. ``temperature_c`` is required when byte 6 is a temperature,
     ``bus_voltage_v`` when it is the bus voltage.
     """
-    return ActuatorCodec(profile).encode_reply(
+    return actuator_codec(profile).encode_reply(
         motor_id=motor_id, p_rad=p_rad, v_rad_s=v_rad_s, tau_nm=tau_nm,
         temperature_c=temperature_c, error_code=error_code, bus_voltage_v=bus_voltage_v)
 
@@ -936,16 +959,28 @@ def _sensor_decoder_vsc(codec: SensorCodec, unpack: Callable[[bytes | bytearray]
     return decode2
 
 
+def sensor_codec(profile: SensorProfile) -> SensorCodec:
+    """The codec of ``profile`` (as :func:`actuator_codec`)."""
+    for prof, codec in _recent_sensors:
+        if prof is profile:
+            return codec
+    codec = SensorCodec(profile)
+    if len(_recent_sensors) >= _RECENT:
+        del _recent_sensors[0]
+    _recent_sensors.append((profile, codec))
+    return codec
+
+
 def make_sensor_frame(profile: SensorProfile, **values: object) -> Frame:
     """Encode SI values by signal name (every signal required; the counter and status are
     integers). Out-of-range or non-finite values raise :class:`CommandRangeError`; physical
-    values are rounded to the nearest code. Builds a :class:`SensorCodec` for the call."""
-    return SensorCodec(profile).encode(values)
+    values are rounded to the nearest code (``sensor_codec(profile).encode(values)``)."""
+    return sensor_codec(profile).encode(values)
 
 
 def parse_sensor_frame(profile: SensorProfile, arbitration_id: int,
                        data: bytes) -> SensorReading:
     """Decode a sensor frame into SI values; :class:`FrameError` for a wrong id or length,
-    or a value outside the signal's ``[min, max]`` (``reason="range"``). Builds a
-    :class:`SensorCodec` for the call (:attr:`SensorCodec.decode` for repeated use)."""
-    return SensorCodec(profile).parse(arbitration_id, data)
+    or a value outside the signal's ``[min, max]`` (``reason="range"``):
+    ``sensor_codec(profile).parse(arbitration_id, data)``."""
+    return sensor_codec(profile).parse(arbitration_id, data)

@@ -1,6 +1,6 @@
 """Run INSIDE a private network namespace (spawned by test_hw_bus_udp.py via run_in_netns).
 
-Checks CanNode's direct udp_multicast path against python-can's own ``recv``/``send`` on two
+Checks CanNode's direct udp_multicast receive path against python-can's own ``recv`` on two
 real ``UdpMulticastBus`` objects in this process (one "device", one "host"), and prints one
 JSON object with what it saw. Everything stays on the namespace's loopback.
 """
@@ -81,9 +81,14 @@ def main() -> int:
         out["fast_path"] = node._udp is not None
         with CanNode(can.Bus(interface="virtual"), owns_bus=True) as vnode:
             out["fast_path_virtual"] = vnode._udp is not None
-        # 1. the packed record is python-can's, byte for byte
-        assert node._udp is not None
-        out["pack_equal"] = all(node._udp.pack(m) == pack_message(m) for m in _frames())
+        # 1. the python-can version this adapter is pinned to: its unpack_message decodes
+        # what its pack_message writes, and its bus reads datagrams from fileno()
+        from can.interfaces.udp_multicast.utils import unpack_message
+
+        out["python_can"] = can.__version__
+        out["pack_round_trip"] = all(
+            unpack_message(pack_message(m), check=True).equals(m) for m in _frames())
+        out["fileno_ok"] = host.fileno() >= 0
         # 2. the same frames arrive through the direct path and through python-can's recv
         seen = _Seen([(0x001, False), (0x1ABCDE0, True), (0x123, False)])
         node.add(seen)
@@ -144,13 +149,14 @@ def main() -> int:
         # 6. a non-FD bus drops FD frames (as python-can does) and honours filters
         dev_classic = _open(fd=False)
         cnode = CanNode(dev_classic)
+        out["classic_direct_before_filters"] = cnode._udp is not None
         cseen = _Seen([(0x001, False), (0x1ABCDE0, True)])
         cnode.add(cseen)
         dev_classic.set_filters([{"can_id": 0x1ABCDE0, "can_mask": 0x1FFFFFFF,
                                   "extended": True}])
         for m in _frames():
             host.send(m)
-        _drain(cnode, 5.0, len(_frames()))
+        _drain(cnode, 5.0, 1)  # python-can's recv applies the filter: one frame passes
         out["classic_seen"] = [f[:6] for f in cseen.frames]
     finally:
         dev.shutdown()

@@ -1,5 +1,5 @@
-"""CanNode's direct udp_multicast path (one recv/sendto per frame) against python-can's own
-recv/send, across real UdpMulticastBus sockets inside a private network namespace."""
+"""CanNode's direct udp_multicast receive path (one recv per frame) against python-can's own
+recv, across real UdpMulticastBus sockets inside a private network namespace."""
 
 from __future__ import annotations
 
@@ -34,8 +34,12 @@ def test_fast_path_only_on_python_cans_udp_multicast_bus(peer: dict[str, Any]) -
     assert peer["fast_path_virtual"] is False
 
 
-def test_sent_record_is_python_cans_msgpack_byte_for_byte(peer: dict[str, Any]) -> None:
-    assert peer["pack_equal"] is True
+def test_pinned_python_can_behaviour(peer: dict[str, Any]) -> None:
+    # the adapter relies on these of python-can 4.x: unpack_message(pack_message(m)) == m
+    # and a bus whose fileno() is the socket the datagrams arrive on
+    assert peer["python_can"].split(".")[0] == "4"
+    assert peer["pack_round_trip"] is True
+    assert peer["fileno_ok"] is True
 
 
 def test_direct_receive_gives_the_frames_python_can_gives(peer: dict[str, Any]) -> None:
@@ -67,4 +71,5 @@ def test_prefetch_failure_is_raised_by_the_next_poll_once(peer: dict[str, Any]) 
 
 
 def test_classic_bus_drops_fd_frames_and_honours_filters(peer: dict[str, Any]) -> None:
+    assert peer["classic_direct_before_filters"] is True  # filters: python-can's recv
     assert peer["classic_seen"] == [[0x1ABCDE0, True, "0908", 2, False, False]]
