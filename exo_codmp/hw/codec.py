@@ -183,11 +183,13 @@ class SensorSample(NamedTuple):
 
 @dataclass(frozen=True)
 class SensorReading:
-    """A decoded sensor frame: ``values`` in SI by signal name, set status flags by name."""
+    """A :class:`SensorSample` with its ``values`` in SI by signal name (what
+    :func:`parse_sensor_frame` returns; a driver's ``state``, with its receive time)."""
 
     values: Mapping[str, float]
     flags: frozenset[str]
     counter: int | None
+    rx_time_s: float = 0.0
 
 
 # --------------------------------------------------------------------------------------
@@ -843,7 +845,7 @@ class SensorCodec:
         """See :func:`parse_sensor_frame`."""
         sample = self.decode(bytes(data), arbitration_id)
         return SensorReading(dict(zip(self.value_names, sample.values, strict=True)),
-                             sample.flags, sample.counter)
+                             sample.flags, sample.counter, sample.rx_time_s)
 
 
 def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:

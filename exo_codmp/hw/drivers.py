@@ -12,7 +12,7 @@ from __future__ import annotations
 import inspect
 import math
 from collections import deque
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import can
@@ -26,6 +26,7 @@ from exo_codmp.hw.codec import (
     Frame,
     FrameError,
     SensorCodec,
+    SensorReading,
     SensorSample,
     make_enter_motor_mode,
     make_exit_motor_mode,
@@ -166,10 +167,15 @@ class ActuatorDriver:
         pending = self._pending
         timeout_s = self.reply_timeout_s
         latency: float | None = None
-        for sent in pending:  # the send this reply answers: the oldest _expire keeps
+        if pending:  # the send this reply answers: the oldest one _expire keeps
+            sent = pending[0]
             if not now_s - sent > timeout_s:
                 latency = now_s - sent
-                break
+            else:
+                for sent in pending:
+                    if not now_s - sent > timeout_s:
+                        latency = now_s - sent
+                        break
         try:
             rep = self._decode(msg.data, msg.arbitration_id, now_s, latency)
         except FrameError as err:
@@ -377,14 +383,9 @@ class ActuatorDriver:
             return self._events.drain()
 
 
-@dataclass(frozen=True)
-class SensorState:
-    """A sensor's latest frame with its values by name (built when asked for)."""
-
-    values: Mapping[str, float]
-    flags: frozenset[str]
-    counter: int | None
-    rx_time_s: float
+#: A sensor's latest frame with its values by name (built when asked for): the codec's
+#: :class:`~exo_codmp.hw.codec.SensorReading` with the receive time.
+SensorState = SensorReading
 
 
 @dataclass
