@@ -35,7 +35,7 @@ import math
 import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal, NamedTuple, TypeVar
 
 from exo_codmp.errors import ExoCodmpError, InputError
 from exo_codmp.hw.profiles import (
@@ -641,13 +641,21 @@ def actuator_codec(profile: ActuatorProfile) -> ActuatorCodec:
     profiles used (looked up by identity, holding the profile, so an id is never reused
     for another), so that the module functions cost what the codec's methods cost. Code
     that keeps a profile may as well keep its codec."""
-    for prof, codec in _recent_actuators:
+    return _kept(_recent_actuators, profile, ActuatorCodec)
+
+
+_P = TypeVar("_P")
+_C = TypeVar("_C")
+
+
+def _kept(recent: list[tuple[_P, _C]], profile: _P, build: Callable[[_P], _C]) -> _C:
+    for prof, codec in recent:
         if prof is profile:
             return codec
-    codec = ActuatorCodec(profile)
-    if len(_recent_actuators) >= _RECENT:
-        del _recent_actuators[0]
-    _recent_actuators.append((profile, codec))
+    codec = build(profile)
+    if len(recent) >= _RECENT:
+        del recent[0]
+    recent.append((profile, codec))
     return codec
 
 
@@ -849,22 +857,32 @@ class SensorCodec:
 
 
 def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:
-    """The decoder of a sensor codec, its constants bound once; the common layout (one or
-    two values, then a status and a counter: every exoskeleton sensor profile) in
-    straight-line code."""
+    """The decoder of a sensor codec, its constants bound once (closure variables): the raw
+    codes in one ``struct.unpack`` (every bundled profile) or per signal, each value
+    range-checked in frame order, the flags of each status code computed once."""
     pname, aid, dlc = codec.name, codec.arbitration_id, codec.dlc
     st = codec.struct
     unpack = st.unpack if st is not None else None
     order = codec.order
     sigs = codec.signals
-    counter_i = next((i for i, s in enumerate(sigs) if s.kind == COUNTER), None)
-    specs = [(i, s) for i, s in enumerate(sigs) if s.kind != COUNTER]
+    cuts = tuple((s.start, s.end, s.signed) for s in sigs)
     from_bytes = int.from_bytes
-    kinds = [s.kind for s in sigs]
-    n_val = len(kinds) - 2
-    if unpack is not None and n_val in (1, 2) and kinds == [VALUE] * n_val + [STATUS,
-                                                                             COUNTER]:
-        return _sensor_decoder_vsc(codec, unpack)
+    counter_i = next((i for i, s in enumerate(sigs) if s.kind == COUNTER), -1)
+    status_i = next((i for i, s in enumerate(sigs) if s.kind == STATUS), -1)
+    # (raw index, scale, offset, accepted low, high, the signal: None for the status)
+    specs = tuple((i, s.scale, s.offset, s.accept_lo, s.accept_hi,
+                   s if s.kind == VALUE else None)
+                  for i, s in enumerate(sigs) if s.kind != COUNTER)
+    flag_items = sigs[status_i].flags if status_i >= 0 else ()
+    flag_cache: dict[int, frozenset[str]] = {}
+
+    def flags_of(raw: int) -> frozenset[str]:
+        got = flag_cache.get(raw)
+        if got is None:
+            got = frozenset(flag for bit, flag in flag_items if raw >> bit & 1) or _NO_FLAGS
+            if len(flag_cache) < 4096:
+                flag_cache[raw] = got
+        return got
 
     def decode(data: bytes | bytearray, arbitration_id: int,
                rx_time_s: float = 0.0) -> SensorSample:
@@ -876,101 +894,24 @@ def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:
         if unpack is not None:
             raws: tuple[int, ...] | list[int] = unpack(data)
         else:
-            raws = [from_bytes(data[s.start:s.end], order, signed=s.signed) for s in sigs]
+            raws = [from_bytes(data[a:b], order, signed=sg) for a, b, sg in cuts]
         vals = []
-        flags: set[str] | None = None
-        for i, s in specs:
-            raw = raws[i]
-            x = raw * s.scale + s.offset
-            if s.kind == STATUS:
-                if raw:
-                    for bit, flag in s.flags:
-                        if raw >> bit & 1:
-                            if flags is None:
-                                flags = set()
-                            flags.add(flag)
-            elif not s.accept_lo <= x <= s.accept_hi:
-                raise _out_of_range(s, x)
+        for i, scale, offset, lo, hi, sig in specs:
+            x = raws[i] * scale + offset
+            if sig is not None and not lo <= x <= hi:
+                raise FrameError(f"{sig.name} = {x:g} outside [{sig.min:g}, {sig.max:g}]",
+                                 reason="range")
             vals.append(x)
-        return SensorSample(tuple(vals), frozenset(flags) if flags else _NO_FLAGS,
-                            None if counter_i is None else raws[counter_i], rx_time_s)
+        rs = raws[status_i] if status_i >= 0 else 0
+        return SensorSample(tuple(vals), flags_of(rs) if rs else _NO_FLAGS,
+                            raws[counter_i] if counter_i >= 0 else None, rx_time_s)
 
     return decode
 
 
-def _out_of_range(s: SignalCodec, x: float) -> FrameError:
-    return FrameError(f"{s.name} = {x:g} outside [{s.min:g}, {s.max:g}]", reason="range")
-
-
-def _sensor_decoder_vsc(codec: SensorCodec, unpack: Callable[[bytes | bytearray],
-                                                            tuple[int, ...]]
-                        ) -> Callable[..., SensorSample]:
-    """One or two value signals then a status and a counter; the flags of each status code
-    computed once."""
-    pname, aid, dlc = codec.name, codec.arbitration_id, codec.dlc
-    sigs = codec.signals
-    status = sigs[-2]
-    s_scale, s_offset, flag_items = status.scale, status.offset, status.flags
-    flag_cache: dict[int, frozenset[str]] = {}
-
-    def flags_of(raw: int) -> frozenset[str]:
-        got = flag_cache.get(raw)
-        if got is None:
-            got = frozenset(flag for bit, flag in flag_items if raw >> bit & 1) or _NO_FLAGS
-            if len(flag_cache) < 4096:
-                flag_cache[raw] = got
-        return got
-
-    def check(aid_: int, data: bytes | bytearray) -> None:
-        if aid_ != aid:
-            raise FrameError(f"id 0x{aid_:X} is not {pname!r} (0x{aid:X})", reason="id")
-        raise FrameError(f"{len(data)} bytes, {dlc} expected", reason="dlc")
-
-    s0 = sigs[0]
-    sc0, of0, lo0, hi0 = s0.scale, s0.offset, s0.accept_lo, s0.accept_hi
-    if len(sigs) == 3:
-        def decode1(data: bytes | bytearray, arbitration_id: int,
-                    rx_time_s: float = 0.0) -> SensorSample:
-            if arbitration_id != aid or len(data) != dlc:
-                check(arbitration_id, data)
-            r0, rs, rc = unpack(data)
-            x0 = r0 * sc0 + of0
-            if not lo0 <= x0 <= hi0:
-                raise _out_of_range(s0, x0)
-            return SensorSample((x0, rs * s_scale + s_offset),
-                                flags_of(rs) if rs else _NO_FLAGS, rc, rx_time_s)
-
-        return decode1
-    s1 = sigs[1]
-    sc1, of1, lo1, hi1 = s1.scale, s1.offset, s1.accept_lo, s1.accept_hi
-
-    def decode2(data: bytes | bytearray, arbitration_id: int,
-                rx_time_s: float = 0.0) -> SensorSample:
-        if arbitration_id != aid or len(data) != dlc:
-            check(arbitration_id, data)
-        r0, r1, rs, rc = unpack(data)
-        x0 = r0 * sc0 + of0
-        if not lo0 <= x0 <= hi0:
-            raise _out_of_range(s0, x0)
-        x1 = r1 * sc1 + of1
-        if not lo1 <= x1 <= hi1:
-            raise _out_of_range(s1, x1)
-        return SensorSample((x0, x1, rs * s_scale + s_offset),
-                            flags_of(rs) if rs else _NO_FLAGS, rc, rx_time_s)
-
-    return decode2
-
-
 def sensor_codec(profile: SensorProfile) -> SensorCodec:
     """The codec of ``profile`` (as :func:`actuator_codec`)."""
-    for prof, codec in _recent_sensors:
-        if prof is profile:
-            return codec
-    codec = SensorCodec(profile)
-    if len(_recent_sensors) >= _RECENT:
-        del _recent_sensors[0]
-    _recent_sensors.append((profile, codec))
-    return codec
+    return _kept(_recent_sensors, profile, SensorCodec)
 
 
 def make_sensor_frame(profile: SensorProfile, **values: object) -> Frame:
