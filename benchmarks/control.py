@@ -17,11 +17,7 @@ Pinocchio model, so the QP's warm starts are those of real use. Only
   (150 N·m/rad, 1.5 N·m·s/rad) to a wearer's knee that walks 20 ms late and 5 % larger than
   the reference; a closed-form twin solves every tick's same problem (not timed) for
   ``max_err_vs_closed_form_nm``;
-- ``closed_form_step_exo``: the same with the closed form (what the runtime uses today):
-  ``SafeController``'s 1-DoF fast path serves the common tick;
-- ``closed_form_step_exo_general``: the same with the fast path off (``fast = False``: the
-  general ``TrackingController`` + ``SafetyMonitor`` path, bit-identical commands, compared in
-  ``max_err_vs_fast_nm``).
+- ``closed_form_step_exo``: the same with the closed form (what the runtime uses today).
 
 Every row also reports ``solve_rate`` (ticks solved / ticks) and ``status_counts``. OSQP's
 ``time_limit_s`` (default 4e-4 s) is wall time: on a shared machine a solve preempted for longer
@@ -74,18 +70,12 @@ def exo_model() -> LegModel:
         return LegModel.from_urdf(path)
 
 
-def run_exo(name: str, ticks: int, *, solver: str, seed: int = 0,
-            fast: bool = True) -> dict[str, Any]:
+def run_exo(name: str, ticks: int, *, solver: str, seed: int = 0) -> dict[str, Any]:
     """The runtime's configuration (module docstring); times ``SafeController.step``."""
     model = exo_model()
     ccfg = ControllerConfig(dt_s=DT, kp=(3000.0,), kd=(110.0,), solver=solver, osqp=OSQP)
     scfg = SafetyConfig(dt_s=DT, interaction_max_nm=(60.0,), imu_timeout_s=0.02)
     ctrl = SafeController(model, ccfg, scfg)
-    ctrl.fast = fast and ctrl.fast
-    other = SafeController(model, ccfg, scfg)  # the other path, on the same inputs
-    other.fast = not ctrl.fast and other.fast
-    other_inp = other.inputs()
-    err_path = 0.0
     twin = TrackingController(model, ccfg, solver="closed_form")
     mon = ctrl.monitor
     inp = ctrl.inputs()
@@ -106,23 +96,15 @@ def run_exo(name: str, ticks: int, *, solver: str, seed: int = 0,
         ti = -(150.0 * (q[1] - 1.05 * kh) + 1.5 * (qd[1] - 1.05 * khd))
         q[0], qd[0] = hip, hipd
         nz = noise[k]
-        inp.q[0], inp.q[1] = q[0] + nz[0], q[1] + nz[1]
-        inp.qd[0], inp.qd[1] = qd[0] + nz[2], qd[1] + nz[3]
+        inp.q[0], inp.q[1] = float(q[0] + nz[0]), float(q[1] + nz[1])
+        inp.qd[0], inp.qd[1] = float(qd[0] + nz[2]), float(qd[1] + nz[3])
         inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0] = kr, kdr, kddr
-        inp.interaction_nm[0] = ti + nz[4]
+        inp.interaction_nm[0] = float(ti + nz[4])
         inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
         prev, lim = mon.command_nm, mon.limits_nm(t)
         t0 = perf()
         cmd = ctrl.step(t, inp)
         times[k] = perf() - t0
-        if solver == "closed_form":  # not timed: the other path agrees bit for bit
-            for f in ("q", "qd", "qdd_measured", "q_ref", "qd_ref", "qdd_ref",
-                      "interaction_nm"):
-                getattr(other_inp, f)[:] = getattr(inp, f)
-            other_inp.actuator_t_s = other_inp.interaction_t_s = other_inp.imu_t_s = t
-            err_path = max(err_path, abs(other.step(t, other_inp)[0] - cmd[0]))
-            if k == 0:
-                other.enable(t)
         if k == 0:
             ctrl.enable(t)
         tau = cmd[0]
@@ -139,9 +121,6 @@ def run_exo(name: str, ticks: int, *, solver: str, seed: int = 0,
     gc.unfreeze()
     row = _row(name, times, ticks, solver, ctrl)
     row["model"] = "exo_only"
-    row["fast_path"] = ctrl.fast
-    if solver == "closed_form":
-        row["max_err_vs_fast_nm" if not ctrl.fast else "max_err_vs_general_nm"] = err_path
     if solver == "osqp":
         row["max_err_vs_closed_form_nm"] = float(f"{err_max:.3g}")
     return row
@@ -203,8 +182,8 @@ def run(name: str, ticks: int, *, solver: str, actuated: tuple[str, ...]) -> dic
             inp.qd_ref[:] = (hipd, kdr)
             inp.qdd_ref[:] = (hipdd, kddr)
             inp.interaction_nm[:] = (0.0, ti)
-        inp.q[:] = q
-        inp.qd[:] = qd
+        inp.q[:] = q.tolist()
+        inp.qd[:] = qd.tolist()
         inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
         t0 = perf()
         cmd = ctrl.step(t, inp)
@@ -244,7 +223,6 @@ def main() -> None:
         run("qp_step_2dof_osqp", args.ticks, solver="osqp", actuated=("hip", "knee")),
         run_exo("controller_step_exo_osqp", args.ticks, solver="osqp"),
         run_exo("closed_form_step_exo", args.ticks, solver="closed_form"),
-        run_exo("closed_form_step_exo_general", args.ticks, solver="closed_form", fast=False),
     ]
     print(f"{'name':<26} {'median µs':>10} {'p99 µs':>9} {'max µs':>9} {'fallbacks':>10} "
           f"{'solved %':>9}  state")

@@ -2,12 +2,12 @@
 
 Run: ``python3 benchmarks/safety_fuzz.py [--inputs 1000000] [--seed 13]``
 
-Drives the real public step function, ``SafeController.step_values`` (model update, tracking
+Drives the real public step function, ``SafeController.step`` (model update, tracking
 QP or closed form, fallback, safety monitor, its final clip), through seeded-random episodes
 of three controllers in turn:
 
 - ``exo_closed_form``: the runtime's configuration (the bench's exo-only model, gains Kp 3000 /
-  Kd 110, the closed form and its 1-DoF fast path); half of the inputs;
+  Kd 110, the closed form); half of the inputs;
 - ``knee_osqp``: the anthropometric leg (participant 11 of Table I), knee actuated, OSQP;
 - ``hip_knee_osqp``: hip and knee actuated, OSQP, per-joint limits (30/18 N·m).
 
@@ -215,7 +215,10 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
                     case.frozen = float(tis[-1]) if isinstance(tis[-1], float) else 0.0
                     case.frozen_left = rng.randint(100, 600)
             prev = case.prev
-            cmd = ctrl.step_values(now, inp, q, qd, qms, refs, tis)
+            n = case.n
+            inp.q, inp.qd, inp.qdd_measured, inp.interaction_nm = q, qd, qms, tis
+            inp.q_ref, inp.qd_ref, inp.qdd_ref = refs[:n], refs[n:2 * n], refs[2 * n:]
+            cmd = ctrl.step(now, inp)
             st = mon.state
             states[st.name] += 1
             per_case[case.name] += 1

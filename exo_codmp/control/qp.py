@@ -219,51 +219,55 @@ class TrackingController:
         pj = config.per_joint
         self._horizon = config.limit_horizon_s or config.dt_s
         self._data = model.create_data()
-        self._ai_l = [int(i) for i in model.actuated_idx]
-        self._mi_l = [int(i) for i in model.measured_idx]
+        self._act_idx = [int(i) for i in model.actuated_idx]
+        self._meas_idx = [int(i) for i in model.measured_idx]
         # per-joint parameters and preallocated work lists (plain floats: scalar work in
         # numpy is ~25x slower)
-        self._tau_max_l = list(pj("tau_max_nm", n))
-        self._step_l = [r * config.dt_s for r in pj("tau_rate_max_nm_s", n)]
-        self._kp_l = list(pj("kp", n))
-        self._kd_l = list(pj("kd", n))
-        self._amax_l = list(pj("accel_max_rad_s2", n))
-        self._qmin_l = list(pj("q_min_rad", n))
-        self._qmax_l = list(pj("q_max_rad", n))
-        self._qdmax_l = list(pj("qd_max_rad_s", n))
-        self._last = [0.0] * n
-        self._lo_l = [0.0] * n
-        self._hi_l = [0.0] * n
-        self._e_l = [0.0] * n
-        self._d_l = [0.0] * n
-        self._maa_l = [0.0] * (n * n)
-        self._ab_l = [0.0] * (2 * n)
-        self._out = [0.0] * n
-        self._qv = [0.0] * (3 * n)
-        self._lv = [0.0] * (3 * n)
-        self._uv = [0.0] * (3 * n)
-        self._tau = np.zeros(n)
-        self._qn = np.zeros(model.nv)  # step_values' inputs for the model
-        self._qdn = np.zeros(model.nv)
+        self._tau_max_nm = list(pj("tau_max_nm", n))
+        self._tau_step_nm = [r * config.dt_s for r in pj("tau_rate_max_nm_s", n)]
+        self._kp = list(pj("kp", n))
+        self._kd = list(pj("kd", n))
+        self._accel_max_rad_s2 = list(pj("accel_max_rad_s2", n))
+        self._q_min_rad = list(pj("q_min_rad", n))
+        self._q_max_rad = list(pj("q_max_rad", n))
+        self._qd_max_rad_s = list(pj("qd_max_rad_s", n))
+        #: per joint (kp, kd, accel_max_rad_s2, q_min_rad, q_max_rad, qd_max_rad_s): what
+        #: the QP data of one tick need, unpacked at once
+        self._joint_terms: list[tuple[float, float, float, float, float, float]] = [
+            (self._kp[i], self._kd[i], self._accel_max_rad_s2[i], self._q_min_rad[i],
+             self._q_max_rad[i], self._qd_max_rad_s[i]) for i in range(n)]
+        self._tau_last_nm = [0.0] * n
+        self._tau_lo_nm = [0.0] * n
+        self._tau_hi_nm = [0.0] * n
+        self._e_nm = [0.0] * n
+        self._qdd_des = [0.0] * n
+        self._m_aa = [0.0] * (n * n)
+        self._accel_bounds = [0.0] * (2 * n)
+        self._tau_solved_nm = [0.0] * n
+        self._lin_cost = [0.0] * (3 * n)
+        self._lower = [0.0] * (3 * n)
+        self._upper = [0.0] * (3 * n)
+        self._nv = int(model.nv)
+        self._q_model = np.zeros(model.nv)  # the model's inputs (copied from step's)
+        self._qd_model = np.zeros(model.nv)
         self._closed = self.solver == "closed_form"
         self._mass = model.mass_matrix
-        self._nle = model.nonlinear_effects
         #: ``nle(q, qd)``: the same call without LegModel's Python frame (when not overridden)
-        self.nle_of = (functools.partial(pin.nonLinearEffects, model.model, self._data)
+        self._nle_of = (functools.partial(pin.nonLinearEffects, model.model, self._data)
                        if type(model).nonlinear_effects is LegModel.nonlinear_effects
                        else functools.partial(model.nonlinear_effects, self._data))
         self._dt = config.dt_s
         self._weights = (config.w_tracking, config.w_torque, config.w_slack)
         #: M_aa when it is a constant (1 actuated leaf joint), else None
-        self.constant_inertia = (constant_joint_inertia(model, self._data, self._ai_l[0])
+        self.constant_inertia = (constant_joint_inertia(model, self._data, self._act_idx[0])
                                  if n == 1 else None)
         self.last_ok = True
         self.last_fallback = False
         self.last_status = "init"
         self.stats = ControllerStats()
         # scales of the normalised OSQP variables (module docstring, "Scaling")
-        self._sa_l, self._st_l = self._variable_scales()
-        self._kappa = config.w_tracking * max(self._sa_l) ** 2
+        self._accel_scale, self._tau_scale = self._variable_scales()
+        self._kappa = config.w_tracking * max(self._accel_scale) ** 2
         self._osqp: Any = None
         #: the QP data gate in use (``QP_DATA_MAX``; ``inf`` turns it off, for tests)
         self.qp_data_max = self.QP_DATA_MAX
@@ -279,11 +283,11 @@ class TrackingController:
         """Units of the normalised QP variables: ``a_max`` (rad/s²) for qdd and s, and for
         tau ``min(tau_max, M_ii(0) a_max / DYNAMICS_COUPLING)`` (N·m)."""
         m0 = self.model.mass_matrix(self._data, np.zeros(self.model.nv))
-        sa = [float(a) for a in self._amax_l]
+        sa = [float(a) for a in self._accel_max_rad_s2]
         st = []
-        for i, k in enumerate(self._ai_l):
+        for i, k in enumerate(self._act_idx):
             mii = float(m0[k, k])
-            t = self._tau_max_l[i]
+            t = self._tau_max_nm[i]
             if math.isfinite(mii) and mii > 0.0:
                 t = min(t, mii * sa[i] / self.DYNAMICS_COUPLING)
             st.append(t)
@@ -296,7 +300,7 @@ class TrackingController:
         nx = 3 * n
         # Normalised variables (module docstring, "Scaling"): u = qdd / a_s, v = tau / t_s,
         # w = s / a_s; dynamics and torque rows divided by t_s; cost divided by kappa.
-        sa, st = self._sa_l, self._st_l
+        sa, st = self._accel_scale, self._tau_scale
         kappa = self._kappa
         pdiag = np.concatenate([[c.w_tracking * a * a / kappa for a in sa],
                                 [max(c.w_torque, 0.0) * t * t / kappa for t in st],
@@ -343,21 +347,22 @@ class TrackingController:
         self._ax = ax
         a_mat = sp.csc_matrix((ax.copy(), a_ids.indices.copy(), a_ids.indptr.copy()),
                               shape=(nx, nx))
-        self._q = np.zeros(nx)
-        self._l = np.zeros(nx)
-        self._u = np.zeros(nx)
-        self._l[n:2 * n] = -1.0
-        self._u[n:2 * n] = 1.0
-        self._l[2 * n:] = -1.0
-        self._u[2 * n:] = 1.0
+        self._lin_cost_arr = np.zeros(nx)
+        self._lower_arr = np.zeros(nx)
+        self._upper_arr = np.zeros(nx)
+        self._lower_arr[n:2 * n] = -1.0
+        self._upper_arr[n:2 * n] = 1.0
+        self._lower_arr[2 * n:] = -1.0
+        self._upper_arr[2 * n:] = 1.0
         # M_aa[i, j] enters A as M_aa[i, j] * a_s[j] / t_s[i]
         self._mscale = [sa[j] / st[i] for i in range(n) for j in range(n)]
         self._axm = np.array(self._mscale)
         # the values of M_aa that OSQP holds (NaN: none yet, the first tick sends them)
-        self._maa_sent = [math.nan] * (n * n)
+        self._m_aa_sent = [math.nan] * (n * n)
         o = c.osqp
         solver = osqp.OSQP()
-        solver.setup(p_mat, self._q, a_mat, self._l, self._u, verbose=False,
+        solver.setup(p_mat, self._lin_cost_arr, a_mat, self._lower_arr, self._upper_arr,
+                     verbose=False,
                      eps_abs=o.eps_abs, eps_rel=o.eps_rel, max_iter=o.max_iter,
                      time_limit=o.time_limit_s, adaptive_rho=True,
                      adaptive_rho_interval=o.adaptive_rho_interval, rho=o.rho,
@@ -376,8 +381,7 @@ class TrackingController:
     def reset(self) -> None:
         """Forget the last command and the warm start (keeps the counters); an OSQP solver
         that failed since its last set-up is set up again from scratch."""
-        self._tau[:] = 0.0
-        self._last[:] = [0.0] * self.n_act
+        self._tau_last_nm[:] = [0.0] * self.n_act
         if self._osqp is not None:
             if self._failed_since_setup:
                 self.rebuild_solver()
@@ -396,11 +400,15 @@ class TrackingController:
         self._setup_osqp()
         self.solver_rebuilds += 1
 
-    def step(self, q: np.ndarray, qd: np.ndarray, qdd_measured: np.ndarray | None,
-             q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray,
-             tau_interaction: np.ndarray, *, tau_prev: Sequence[float] | None = None,
-             tau_limit_nm: Sequence[float] | None = None) -> np.ndarray:
+    def step(self, q: Sequence[float], qd: Sequence[float],
+             qdd_measured: Sequence[float] | None, q_ref: Sequence[float],
+             qd_ref: Sequence[float], qdd_ref: Sequence[float],
+             tau_interaction: Sequence[float], *, tau_prev: Sequence[float] | None = None,
+             tau_limit_nm: Sequence[float] | None = None) -> list[float]:
         """One tick: model update, QP (or closed form), fallback, final clip.
+
+        Plain Python floats in lists are the fast input (the runtime's); any sequence of
+        numbers (numpy arrays included) is accepted.
 
         Parameters
         ----------
@@ -423,78 +431,20 @@ class TrackingController:
 
         Returns
         -------
-        numpy.ndarray
-            (n_act,) torque (N·m), finite, in ``[tau_lo, tau_hi]``. An internal buffer.
-        """
-        n = self.n_act
-        tp = None if tau_prev is None else [float(tau_prev[i]) for i in range(n)]
-        tl = None if tau_limit_nm is None else [float(tau_limit_nm[i]) for i in range(n)]
-        vals: tuple[list[float], list[float], list[float] | None, list[float],
-                    list[float]] | None
-        try:
-            qms = None if qdd_measured is None else qdd_measured.tolist()
-            vals = (q.tolist(), qd.tolist(), qms,
-                    q_ref.tolist() + qd_ref.tolist() + qdd_ref.tolist(),
-                    tau_interaction.tolist())
-        except (AttributeError, TypeError, ValueError):
-            vals = None
-        tau = self._tau
-        tau[:] = self._step(q, qd, vals, tp, tl)
-        return tau
-
-    def step_values(self, q: list[float], qd: list[float], qdd_measured: list[float] | None,
-                    refs: list[float], tau_interaction: list[float], *,
-                    tau_prev: Sequence[float] | None = None,
-                    tau_limit_nm: Sequence[float] | None = None) -> list[float]:
-        """:meth:`step` on plain Python floats (the runtime's hot path): the same checks, the
-        same arithmetic, the same result, without the numpy conversions.
-
-        Parameters
-        ----------
-        q, qd, qdd_measured:
-            (nv,) lists of float, as in :meth:`step`.
-        refs:
-            (3 n_act,) ``q_ref + qd_ref + qdd_ref`` (rad, rad/s, rad/s²).
-        tau_interaction:
-            (n_act,) list of float (N·m).
-        tau_prev, tau_limit_nm:
-            (n_act,) sequences of float, as in :meth:`step`.
-
-        Returns
-        -------
         list of float
             (n_act,) torque (N·m), finite, in ``[tau_lo, tau_hi]``: an internal buffer,
-            overwritten by the next call.
+            overwritten by the next call. Inputs that are not finite numbers of the right
+            sizes skip the solve (status ``non_finite_input``): the box point nearest 0.
         """
-        qa, qda = self._qn, self._qdn
-        if len(q) == len(qa) and len(qd) == len(qda):
-            try:
-                for i, v in enumerate(q):
-                    qa[i] = v
-                for i, v in enumerate(qd):
-                    qda[i] = v
-            except (TypeError, ValueError, ArithmeticError):
-                pass  # not numbers: _step's check rejects them
-        return self._step(qa, qda, (q, qd, qdd_measured, refs, tau_interaction), tau_prev,
-                          tau_limit_nm)
-
-    def _step(self, q: np.ndarray, qd: np.ndarray,
-              vals: tuple[list[float], list[float], list[float] | None, list[float],
-                          list[float]] | None,
-              tau_prev: Sequence[float] | None, tau_limit_nm: Sequence[float] | None,
-              ) -> list[float]:
-        """The tick on plain floats; ``vals`` = (q, qd, qdd_measured, refs, tau_int) lists or
-        None (inputs that could not be read). ``q``/``qd``: the same values as arrays (the
-        model's input). Returns the internal list of the command."""
         st = self.stats
         st.ticks += 1
         n = self.n_act
         isf = math.isfinite
         # ---- the torque box first: every exit path clips into it
-        tmax = self._tau_max_l
-        step = self._step_l
-        last = self._last
-        lo, hi = self._lo_l, self._hi_l
+        tmax = self._tau_max_nm
+        step = self._tau_step_nm
+        last = self._tau_last_nm
+        lo, hi = self._tau_lo_nm, self._tau_hi_nm
         for i in range(n):
             lim = tmax[i]
             if tau_limit_nm is not None:
@@ -504,7 +454,7 @@ class TrackingController:
                 if tl < lim:
                     lim = tl
             p = last[i] if tau_prev is None else tau_prev[i]
-            if not isf(p):
+            if not p - p == 0.0:  # NaN or inf
                 p = 0.0
             p = -lim if p < -lim else (lim if p > lim else p)
             a = p - step[i]
@@ -512,28 +462,13 @@ class TrackingController:
             lo[i] = -lim if a < -lim else a
             hi[i] = lim if b > lim else b
 
-        ok = False
-        if vals is not None:
-            qs, qds, qms, refs, tis = vals
-            try:
-                nv = self.model.nv
-                if (len(qs) == nv and len(qds) == nv and len(refs) == 3 * n
-                        and len(tis) == n):
-                    allv = qs + qds + refs + tis + ([] if qms is None else qms)
-                    # one sum is finite only if every term is (an overflow to inf is
-                    # rechecked term by term)
-                    s = sum(allv)
-                    ok = (type(s) is float and s - s == 0.0) or all(map(isf, allv))
-            except (TypeError, ValueError, ArithmeticError):
-                ok = False
-            if ok:
-                ok = self._prepare(q, qd, qs, qds, qms, refs, tis)
+        try:
+            ok = self._prepare(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref, tau_interaction)
+        except (TypeError, ValueError, IndexError, ArithmeticError):
+            ok = False  # not numbers, or not indexable
         if not ok:
             st.non_finite += 1
-            self._count("non_finite_input")
-            self.last_ok = False
-            self.last_fallback = False
-            self.last_status = "non_finite_input"
+            self._book("non_finite_input", False, False)
             for i in range(n):
                 v = 0.0 if lo[i] <= 0.0 <= hi[i] else (lo[i] if lo[i] > 0.0 else hi[i])
                 last[i] = v
@@ -541,21 +476,19 @@ class TrackingController:
 
         if self._closed:
             self._solve_closed_form()
-            self._note_solved("closed_form")
+            st.solved += 1
+            self._book("closed_form", True, False)
         else:
             status = self._solve_osqp()
             if status == _SOLVED:
-                self._note_solved("solved")
+                st.solved += 1
+                self._book("solved", True, False)
             else:
-                name = self._status_name(status)
                 st.fallbacks += 1
-                self._count(name)
-                self.last_ok = False
-                self.last_fallback = True
-                self.last_status = name
+                self._book(self._status_name(status), False, True)
                 self._fallback()
         # independent final clip (also catches a non-finite solver output)
-        out = self._out
+        out = self._tau_solved_nm
         for i in range(n):
             v = out[i]
             if not isf(v):
@@ -563,16 +496,12 @@ class TrackingController:
             last[i] = lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v)
         return last
 
-    def _count(self, name: str) -> None:
+    def _book(self, status: str, ok: bool, fallback: bool) -> None:
+        """Count the tick's status and set ``last_status``, ``last_ok``, ``last_fallback``."""
         sc = self.stats.status_counts
-        sc[name] = sc.get(name, 0) + 1
-
-    def _note_solved(self, status: str) -> None:
-        """Book a tick whose QP was solved (``status``: "solved" or "closed_form")."""
-        self.stats.solved += 1
-        self._count(status)
-        self.last_ok = True
-        self.last_fallback = False
+        sc[status] = sc.get(status, 0) + 1
+        self.last_ok = ok
+        self.last_fallback = fallback
         self.last_status = status
 
     @staticmethod
@@ -584,40 +513,76 @@ class TrackingController:
         except ValueError:
             return f"status_{status}"
 
-    def _prepare(self, q: np.ndarray, qd: np.ndarray, qs: list[float], qds: list[float],
-                 qms: list[float] | None, refs: list[float], tis: list[float]) -> bool:
-        """Model update and QP data in plain floats; False if anything is non-finite."""
-        data = self._data
+    def _prepare(self, q: Sequence[float], qd: Sequence[float],
+                 qms: Sequence[float] | None, q_ref: Sequence[float],
+                 qd_ref: Sequence[float], qdd_ref: Sequence[float],
+                 tis: Sequence[float]) -> bool:
+        """Check the inputs, update the model and fill the QP data in plain floats; False if
+        an input has the wrong size or anything is non-finite."""
         n = self.n_act
-        ai, mi = self._ai_l, self._mi_l
-        mm = self._mass(data, q).tolist()
-        h = self._nle(data, q, qd).tolist()
-        e, d, maa, ab = self._e_l, self._d_l, self._maa_l, self._ab_l
-        kp, kd, amax = self._kp_l, self._kd_l, self._amax_l
-        qmin, qmax, qdmax = self._qmin_l, self._qmax_l, self._qdmax_l
+        nv = self._nv
+        if not (len(q) == nv and len(qd) == nv and len(q_ref) == n and len(qd_ref) == n
+                and len(qdd_ref) == n and len(tis) == n and (qms is None or len(qms) == nv)):
+            return False
+        # one sum is finite only if every term is (math.fsum: plain floats even from numpy
+        # scalars; inf - inf raises ValueError, a finite overflow OverflowError: rechecked
+        # term by term)
+        values = [*q, *qd, *q_ref, *qd_ref, *qdd_ref, *tis]
+        if qms is not None:
+            values.extend(qms)
+        try:
+            s = math.fsum(values)
+        except OverflowError:
+            s = 0.0 if all(map(math.isfinite, values)) else math.nan
+        if not s - s == 0.0:
+            return False
+        qm, qdm = self._q_model, self._qd_model
+        for i in range(nv):
+            qm[i] = q[i]
+            qdm[i] = qd[i]
+        data = self._data
+        ai, mi = self._act_idx, self._meas_idx
+        h = self._nle_of(qm, qdm)
+        # the row of M is needed unless M_aa is a constant and no measured joint accelerates
+        m_const = self.constant_inertia
+        maa = self._m_aa
+        rows: list[list[float]] | None = None
+        if m_const is None:
+            rows = self._mass(data, qm).tolist()
+        else:
+            maa[0] = m_const  # n = 1 (constant_inertia is only set then)
+            if qms is not None:
+                for j in mi:
+                    if qms[j]:
+                        rows = self._mass(data, qm).tolist()
+                        break
+        e, d, ab = self._e_nm, self._qdd_des, self._accel_bounds
         dt, hor = self._dt, self._horizon
         ok = True
         acc = 0.0  # sum of everything that must be finite (one check at the end)
-        for r in range(n):
-            row = mm[ai[r]]
-            v = h[ai[r]] - tis[r]
-            if qms is not None:
-                for j in mi:
-                    v += row[j] * qms[j]
+        r = 0
+        for kp, kd, am, qmin, qmax, qdmax in self._joint_terms:
+            k = ai[r]
+            v = h.item(k) - tis[r]
+            if rows is not None:
+                row = rows[k]
+                if qms is not None:
+                    for j in mi:
+                        v += row[j] * qms[j]
+                for c in range(n):
+                    maa[r * n + c] = row[ai[c]]
             e[r] = v
-            for c in range(n):
-                maa[r * n + c] = row[ai[c]]
-            qa = qs[ai[r]]
-            qda = qds[ai[r]]
-            x = refs[2 * n + r] + kp[r] * (refs[r] - qa) + kd[r] * (refs[n + r] - qda)
-            am = amax[r]
+            qa = q[k]
+            qda = qd[k]
+            x = qdd_ref[r] + kp * (q_ref[r] - qa) + kd * (qd_ref[r] - qda)
             dr = d[r] = -am if x < -am else (am if x > am else x)
-            a_lo, a_hi = acceleration_bounds(qa, qda, qmin[r], qmax[r], qdmax[r], dt, hor, am)
+            a_lo, a_hi = acceleration_bounds(qa, qda, qmin, qmax, qdmax, dt, hor, am)
             ab[2 * r] = a_lo
             ab[2 * r + 1] = a_hi
             acc += v + dr + a_lo + a_hi
             if not maa[r * n + r] > 0.0:
                 ok = False
+            r += 1
         acc += sum(maa)
         if not acc - acc == 0.0:  # some term is NaN/inf, or the sum overflowed: look closely
             isf = math.isfinite
@@ -627,19 +592,19 @@ class TrackingController:
         return ok
 
     def _solve_closed_form(self) -> None:
-        ab = self._ab_l
+        ab = self._accel_bounds
         wq, wt, ws = self._weights
-        tau, _ = closed_form_1dof(self._maa_l[0], self._e_l[0], self._d_l[0], ab[0], ab[1],
-                                  self._lo_l[0], self._hi_l[0], wq, wt, ws)
-        self._out[0] = tau
+        tau, _ = closed_form_1dof(self._m_aa[0], self._e_nm[0], self._qdd_des[0], ab[0], ab[1],
+                                  self._tau_lo_nm[0], self._tau_hi_nm[0], wq, wt, ws)
+        self._tau_solved_nm[0] = tau
 
     def _solve_osqp(self) -> int:
         n = self.n_act
         wk = self.config.w_tracking / self._kappa
-        sa, st = self._sa_l, self._st_l
-        e, d, ab = self._e_l, self._d_l, self._ab_l
-        lo, hi = self._lo_l, self._hi_l
-        lv, uv, qv = self._lv, self._uv, self._qv
+        sa, st = self._accel_scale, self._tau_scale
+        e, d, ab = self._e_nm, self._qdd_des, self._accel_bounds
+        lo, hi = self._tau_lo_nm, self._tau_hi_nm
+        lv, uv, qv = self._lower, self._upper, self._lin_cost
         big = self.qp_data_max
         for i in range(n):
             a = sa[i]
@@ -653,18 +618,18 @@ class TrackingController:
             uv[n + i] = hi[i] / t
             lv[2 * n + i] = ab[2 * i] / a
             uv[2 * n + i] = ab[2 * i + 1] / a
-        self._q[:] = qv
-        self._l[:] = lv
-        self._u[:] = uv
+        self._lin_cost_arr[:] = qv
+        self._lower_arr[:] = lv
+        self._upper_arr[:] = uv
         # the matrix (and OSQP's factorisation) is updated only when M_aa changed: for a
         # knee-only exoskeleton M_aa (the shank's inertia about the knee) is constant
-        mat_changed = self._maa_l != self._maa_sent
+        mat_changed = self._m_aa != self._m_aa_sent
         if mat_changed:
-            self._maa_sent[:] = self._maa_l
-            self._axm[:] = [m * k for m, k in zip(self._maa_l, self._mscale, strict=True)]
+            self._m_aa_sent[:] = self._m_aa
+            self._axm[:] = [m * k for m, k in zip(self._m_aa, self._mscale, strict=True)]
         raw = self._osqp_raw
         if raw is not None:
-            raw.update_data_vec(q=self._q, l=self._l, u=self._u)
+            raw.update_data_vec(q=self._lin_cost_arr, l=self._lower_arr, u=self._upper_arr)
             if mat_changed:
                 raw.update_data_mat(P_x=None, P_i=None, A_x=self._axm, A_i=self._m_pos)
             raw.solve()
@@ -673,16 +638,18 @@ class TrackingController:
             self.stats.last_iterations = int(info.iter)
             if status == _SOLVED:
                 x = raw.solution.x
-                self._out[:] = [v * t for v, t in zip(x[n:2 * n].tolist(), st, strict=True)]
+                self._tau_solved_nm[:] = [v * t for v, t in zip(x[n:2 * n].tolist(), st,
+                                                                strict=True)]
             return status
         solver = self._osqp
         self._ax[self._m_pos] = self._axm
-        solver.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
+        solver.update(q=self._lin_cost_arr, l=self._lower_arr, u=self._upper_arr, Ax=self._ax)
         res = solver.solve(raise_error=False)
         status = int(res.info.status_val)
         self.stats.last_iterations = int(res.info.iter)
         if status == _SOLVED:
-            self._out[:] = [v * t for v, t in zip(res.x[n:2 * n].tolist(), st, strict=True)]
+            self._tau_solved_nm[:] = [v * t for v, t in zip(res.x[n:2 * n].tolist(), st,
+                                                            strict=True)]
         return status
 
     def _fallback(self) -> None:
@@ -692,12 +659,12 @@ class TrackingController:
         if n == 1:
             self._solve_closed_form()
         else:
-            ab = self._ab_l
-            dd = [min(max(self._d_l[i], ab[2 * i]), ab[2 * i + 1]) for i in range(n)]
-            maa = self._maa_l
+            ab = self._accel_bounds
+            dd = [min(max(self._qdd_des[i], ab[2 * i]), ab[2 * i + 1]) for i in range(n)]
+            maa = self._m_aa
             for r in range(n):
-                v = self._e_l[r] + sum(maa[r * n + c] * dd[c] for c in range(n))
-                self._out[r] = min(max(v, self._lo_l[r]), self._hi_l[r])
+                v = self._e_nm[r] + sum(maa[r * n + c] * dd[c] for c in range(n))
+                self._tau_solved_nm[r] = min(max(v, self._tau_lo_nm[r]), self._tau_hi_nm[r])
         if self._osqp is not None:
             self._restart_after_failure()
 
@@ -713,12 +680,13 @@ class TrackingController:
             return
         self._failed_since_setup = True
         x = self._x_ws
-        tau = np.array(self._out)
-        x[n:2 * n] = tau / np.array(self._st_l)
+        tau = np.array(self._tau_solved_nm)
+        x[n:2 * n] = tau / np.array(self._tau_scale)
         with np.errstate(all="ignore"):
-            m_aa = np.array(self._maa_l).reshape(n, n)
+            m_aa = np.array(self._m_aa).reshape(n, n)
             try:
-                x[:n] = np.linalg.solve(m_aa, tau - np.array(self._e_l)) / np.array(self._sa_l)
+                x[:n] = (np.linalg.solve(m_aa, tau - np.array(self._e_nm))
+                         / np.array(self._accel_scale))
             except np.linalg.LinAlgError:
                 x[:n] = 0.0
         x[2 * n:] = 0.0

@@ -50,13 +50,13 @@ import numpy as np
 from exo_codmp.errors import InputError
 from exo_codmp.runtime.config import BusConfig
 from exo_codmp.runtime.recorder import SessionRecorder
+from exo_codmp.units import DEG_PER_RAD
 
 __all__ = ["RIG_COLUMNS", "RigConfig", "RigRecorder", "RigSensorsConfig", "load_rig_config"]
 
 _SHOE = ("heel", "mtp1", "mtp4", "toe")
 RIG_COLUMNS = ("time_s", "knee_p1_deg", "knee_p2_deg", "force_n", "yaw_deg",
                *(f"{c}_p{k}_n" for k in (1, 2) for c in _SHOE))
-_DEG = 180.0 / math.pi
 
 
 @dataclass(frozen=True)
@@ -193,10 +193,10 @@ class RigRecorder:
             return
         r = self._row
         r[0] = t_s - self.t_first_s
-        r[1] = self._value(self.knee, "knee_p1_rad", t_s, ("p1_fault",)) * _DEG
-        r[2] = self._value(self.knee, "knee_p2_rad", t_s, ("p2_fault",)) * _DEG
+        r[1] = self._value(self.knee, "knee_p1_rad", t_s, ("p1_fault",)) * DEG_PER_RAD
+        r[2] = self._value(self.knee, "knee_p2_rad", t_s, ("p2_fault",)) * DEG_PER_RAD
         r[3] = self._value(self.load, "tension_n", t_s, ("sensor_fault",))
-        r[4] = self._value(self.yaw, "yaw_rad", t_s, ("sensor_fault",)) * _DEG
+        r[4] = self._value(self.yaw, "yaw_rad", t_s, ("sensor_fault",)) * DEG_PER_RAD
         i = 5
         for k in range(2):
             drv = self.shoes[k] if k < len(self.shoes) else None

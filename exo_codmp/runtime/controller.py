@@ -67,10 +67,9 @@ from exo_codmp.runtime.config import naming_config_key
 from exo_codmp.runtime.recorder import SessionRecorder
 from exo_codmp.runtime.reference import Measurements, Reference, ReferenceGenerator
 from exo_codmp.safety import FaultReason
+from exo_codmp.units import DEG_PER_RAD
 
 __all__ = ["SESSION_COLUMNS", "ExoController", "FaultRecord", "RecoveryConfig", "StartupReport"]
-
-_DEG = 180.0 / math.pi
 
 #: Columns of a session recording (dataset format v1 names first; the rest are kept as extras).
 SESSION_COLUMNS = (
@@ -219,10 +218,12 @@ class ExoController:
         model = safe.model
         if model.n_act != 1:
             raise InputError("the runtime drives one actuated joint (the knee)", key="model")
-        self._ki = int(model.actuated_idx[0])
-        self._hi = int(model.measured_idx[0]) if model.measured_idx.size else -1
-        # the scalar inputs (receive times, temperature, flags); the joint values travel as
-        # plain-float lists (_qv, _qdv, _refs, _tis: SafeController.step_values)
+        self._knee_idx = int(model.actuated_idx[0])
+        self._hip_idx = int(model.measured_idx[0]) if model.measured_idx.size else -1
+        # this tick's inputs of SafeController.step, filled in place by _read and _reference:
+        # joint positions and velocities (model order), measured accelerations (none: zero),
+        # the knee reference (q, qd, qdd), the interaction torque the QP sees, receive times,
+        # temperature and flags
         self.inputs = safe.inputs()
         self.m = Measurements()
         self.phase = _Phase()
@@ -233,15 +234,6 @@ class ExoController:
         if recorder is not None and len(recorder.columns) != len(SESSION_COLUMNS):
             raise InputError(f"the recorder needs the {len(SESSION_COLUMNS)} session columns",
                              key="recorder")
-        # this tick's values as plain floats (SafeController.step_values): joint positions
-        # and velocities (model order), measured accelerations (none: zero), the knee
-        # reference (q, qd, qdd) and the interaction torque the QP sees
-        nv = int(model.nv)
-        self._qv = [0.0] * nv
-        self._qdv = [0.0] * nv
-        self._qms = [0.0] * nv
-        self._refs = [0.0, 0.0, 0.0]
-        self._tis = [0.0]
         # positions of the signals the tick reads in each sensor's values (-1: not sent)
         self._int_i = self._signal_index(interaction, "torque_nm")
         self._imu_i = (self._signal_index(imu, "hip_angle_rad"),
@@ -365,17 +357,17 @@ class ExoController:
             self._bus_error = True
         if node.bus_off:
             self._bus_error = True
-        q, qd = self._qv, self._qdv
-        k = self._ki
+        q, qd = inp.q, inp.qd
+        k = self._knee_idx
         act = self.actuator
-        a = act.latest  # (motor_id, p, v, tau, temperature, voltage, error, name, rx, lat)
+        a = act.latest  # an ActuatorState
         if a is not None:
-            p = q[k] = a[1]
-            v = qd[k] = a[2]
-            inp.actuator_t_s = a[8]
-            temp = a[4]
+            p = q[k] = a.p_rad
+            v = qd[k] = a.v_rad_s
+            inp.actuator_t_s = a.rx_time_s
+            temp = a.temperature_c
             inp.temperature_c = temp if temp is not None else 25.0
-            inp.actuator_error = bool(a[6]) or bool(act.over_temperature)
+            inp.actuator_error = bool(a.error_code) or bool(act.over_temperature)
             m.knee_rad = p
             m.knee_rad_s = v
         else:
@@ -384,55 +376,55 @@ class ExoController:
             inp.actuator_t_s = -math.inf
             m.knee_rad = m.knee_rad_s = math.nan
         drv = self.interaction
-        s = drv.latest  # (values, flags, counter, rx_time_s)
+        s = drv.latest  # a SensorSample
         # a frame the driver rejected this tick (wrong length, the "not available" code,
         # out of range) means the sensor is sending invalid data NOW: NaN, not the last value
         mal = drv.counters.malformed
         rejected = mal != self._int_malformed
         self._int_malformed = mal
         if s is not None:
-            flags = s[1]
+            flags = s.flags
             bad = rejected or (bool(flags) and ("amplifier_fault" in flags
                                                 or "overload" in flags))
             i = self._int_i
-            tau_i = math.nan if bad or i < 0 else s[0][i]
-            self._tis[0] = self._qp_sign * tau_i
-            inp.interaction_t_s = s[3]
+            tau_i = math.nan if bad or i < 0 else s.values[i]
+            inp.interaction_nm[0] = self._qp_sign * tau_i
+            inp.interaction_t_s = s.rx_time_s
             m.interaction_torque_nm = tau_i
         else:
-            self._tis[0] = math.nan
+            inp.interaction_nm[0] = math.nan
             inp.interaction_t_s = -math.inf
             m.interaction_torque_nm = math.nan
-        h = self._hi
+        h = self._hip_idx
         if self.imu is not None and h >= 0:
             drv = self.imu
             s = drv.latest
             mal = drv.counters.malformed
             rejected = mal != self._imu_malformed
             self._imu_malformed = mal
-            if s is not None and "sensor_fault" not in s[1] and not rejected:
-                vals = s[0]
+            if s is not None and "sensor_fault" not in s.flags and not rejected:
+                vals = s.values
                 i, j = self._imu_i
                 q[h] = vals[i] if i >= 0 else math.nan
                 qd[h] = vals[j] if j >= 0 else math.nan
-                inp.imu_t_s = s[3]
+                inp.imu_t_s = s.rx_time_s
             else:
                 q[h] = math.nan if s is not None else 0.0
                 qd[h] = math.nan if s is not None else 0.0
-                inp.imu_t_s = s[3] if s is not None else -math.inf
+                inp.imu_t_s = s.rx_time_s if s is not None else -math.inf
             m.hip_rad = q[h]
             m.hip_rad_s = qd[h]
         if self.foot is not None:
             s = self.foot.latest
-            if s is not None and "sensor_fault" not in s[1]:
-                vals = s[0]
+            if s is not None and "sensor_fault" not in s.flags:
+                vals = s.values
                 i, j = self._foot_i
                 m.heel_force_n = vals[i] if i >= 0 else math.nan
                 m.toe_force_n = vals[j] if j >= 0 else math.nan
-                inp.foot_t_s = s[3]
+                inp.foot_t_s = s.rx_time_s
             else:
                 m.heel_force_n = m.toe_force_n = math.nan
-                inp.foot_t_s = s[3] if s is not None else -math.inf
+                inp.foot_t_s = s.rx_time_s if s is not None else -math.inf
         inp.bus_error = self._bus_error
 
     # ------------------------------------------------------------------ the tick
@@ -443,39 +435,38 @@ class ExoController:
         if self.phase.name == "entering":
             self._enter_step(t_s)
         ref = self._reference(t_s, dt_s)
-        tau = self.safe.step_values(t_s, self.inputs, self._qv, self._qdv, self._qms,
-                                    self._refs, self._tis)[0]
+        tau = self.safe.step(t_s, self.inputs)[0]
         self._after_safety(t_s, tau)
         self._send(t_s, tau)
         if self.recorder is not None:
             self._record(t_s, ref)
 
     def _reference(self, t_s: float, dt_s: float) -> Reference | None:
-        refs = self._refs  # q_ref, qd_ref, qdd_ref of the knee
+        inp = self.inputs  # the knee reference: q_ref, qd_ref, qdd_ref
         if self.phase.name not in ("running", "stopping"):
             # not enabled: hold the measured knee as the reference (no torque is allowed)
-            q = self._qv[self._ki]
-            refs[0] = q if math.isfinite(q) else 0.0
-            refs[1] = 0.0
-            refs[2] = 0.0
+            q = inp.q[self._knee_idx]
+            inp.q_ref[0] = q if math.isfinite(q) else 0.0
+            inp.qd_ref[0] = 0.0
+            inp.qdd_ref[0] = 0.0
             return None
         ref = self.generator.update(t_s, dt_s, self.m)
         self.last_ref = ref
         if ref.valid and ref.finite:
-            refs[0] = ref.q_rad
-            refs[1] = ref.qd_rad_s
-            refs[2] = ref.qdd_rad_s2
+            inp.q_ref[0] = ref.q_rad
+            inp.qd_ref[0] = ref.qd_rad_s
+            inp.qdd_ref[0] = ref.qdd_rad_s2
         else:
             self.counters.reference_invalid += 1
-            refs[0] = math.nan  # the safety layer latches NON_FINITE_INPUT: zero torque
-            refs[1] = math.nan
-            refs[2] = math.nan
+            inp.q_ref[0] = math.nan  # the safety layer latches NON_FINITE_INPUT: zero torque
+            inp.qd_ref[0] = math.nan
+            inp.qdd_ref[0] = math.nan
         self._last_strike = ref.heel_strike
         return ref
 
     def _after_safety(self, t_s: float, tau: float) -> None:
         mon = self.monitor
-        st = mon._state._value_  # the state's name (``.state.value`` without the two calls)
+        st = mon.state_name
         if st == "fault":
             for r in sorted(mon.faults, key=_FAULT_ORDER.index):
                 name = r.value
@@ -545,36 +536,36 @@ class ExoController:
         rec = self.recorder
         if rec is None:
             return
-        k = self._ki
-        q = self._qv[k]
-        refs = self._refs
-        q_ref = refs[0]
+        k = self._knee_idx
+        inp = self.inputs
+        q = inp.q[k]
+        q_ref = inp.q_ref[0]
         m = self.m
         ti = m.interaction_torque_nm
         mon = self.monitor
         strike = 1.0 if (ref is not None and ref.heel_strike) else 0.0
         a = self.actuator.latest
-        h = self._hi
+        h = self._hip_idx
         # one row of SESSION_COLUMNS, in order
         rec.append((
             t_s,
-            q * _DEG,
-            q_ref * _DEG,
+            q * DEG_PER_RAD,
+            q_ref * DEG_PER_RAD,
             self.interaction_sign * ti / self.lever_arm_m,
             strike,
             strike,
-            q_ref * _DEG,
-            refs[1] * _DEG,
-            self._qdv[k] * _DEG,
-            self._qv[h] * _DEG if h >= 0 else math.nan,
+            q_ref * DEG_PER_RAD,
+            inp.qd_ref[0] * DEG_PER_RAD,
+            inp.qd[k] * DEG_PER_RAD,
+            inp.q[h] * DEG_PER_RAD if h >= 0 else math.nan,
             ti,
             self.last_tau_nm,
-            a[3] if a is not None else math.nan,
+            a.tau_nm if a is not None else math.nan,
             mon.limits_nm(t_s)[0],
             m.heel_force_n,
             ref.phase_rad if ref is not None else math.nan,
-            _SAFETY_CODE.get(mon._state._value_, -1),
-            (t_s - a[8]) * 1e3 if a is not None else math.nan,
+            _SAFETY_CODE.get(mon.state_name, -1),
+            (t_s - a.rx_time_s) * 1e3 if a is not None else math.nan,
         ))
 
     # ------------------------------------------------------------------ enable / stop
@@ -600,16 +591,16 @@ class ExoController:
         out: list[str] = []
         act = self.actuator
         a = act.latest
-        if (a is None or not a[8] > self.phase.t_first_sent
-                or not abs(t_s - a[8]) <= cfg.actuator_timeout_s):
+        if (a is None or not a.rx_time_s > self.phase.t_first_sent
+                or not abs(t_s - a.rx_time_s) <= cfg.actuator_timeout_s):
             out.append(f"actuator {act.profile.name} (id {act.motor_id})")
         for role, timeout in (("interaction", cfg.interaction_timeout_s),
                               ("imu", cfg.imu_timeout_s), ("foot", cfg.foot_timeout_s)):
             drv = getattr(self, role)
             if drv is None:
                 continue
-            st = drv.latest  # (values, flags, counter, rx_time_s)
-            if st is None or (timeout is not None and not abs(t_s - st[3]) <= timeout):
+            st = drv.latest  # a SensorSample
+            if st is None or (timeout is not None and not abs(t_s - st.rx_time_s) <= timeout):
                 out.append(f"{role} sensor {drv.profile.name}")
         return tuple(out)
 
@@ -619,7 +610,7 @@ class ExoController:
             ph.t_begin = t_s
             self.startup = StartupReport(begin_t_s=t_s)
         a = self.actuator.latest
-        answered = a is not None and a[8] > ph.t_first_sent
+        answered = a is not None and a.rx_time_s > ph.t_first_sent
         if not answered and ph.attempts < self.attempts and (
                 ph.attempts == 0 or t_s - ph.t_sent > self.reply_timeout_s):
             ph.attempts += 1

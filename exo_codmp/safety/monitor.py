@@ -81,6 +81,11 @@ class Reaction(enum.Enum):
 
 
 R = Reaction
+_DISABLED = SafetyState.DISABLED
+_ENABLING = SafetyState.ENABLING
+_ACTIVE = SafetyState.ACTIVE
+_SAFE_STOP = SafetyState.SAFE_STOP
+_FAULT = SafetyState.FAULT
 #: The defined reaction of every fault (ZERO_TORQUE wins when several are latched).
 FAULT_REACTIONS: dict[FaultReason, Reaction] = {
     FaultReason.NON_FINITE_INPUT: R.ZERO_TORQUE,
@@ -211,6 +216,13 @@ class SafetyMonitor:
         return self._state
 
     @property
+    def state_name(self) -> str:
+        """The state's value (``"disabled"``, ``"enabling"``, ``"active"``, ``"safe_stop"``,
+        ``"fault"``): ``state.value`` at the cost of one attribute read (the runtime reads it
+        every tick)."""
+        return self._state._value_  # type: ignore[no-any-return]
+
+    @property
     def fault(self) -> FaultReason | None:
         """The first latched fault reason (None when not in FAULT)."""
         return self._faults[0] if self._faults else None
@@ -291,54 +303,29 @@ class SafetyMonitor:
     def limits_nm(self, now_s: float) -> tuple[float, ...]:
         """The torque limit per joint that applies at ``now_s`` in the current state."""
         st = self._state
-        if st is SafetyState.ACTIVE:
+        if st is _ACTIVE:
             return self._tau_max
-        if st is SafetyState.ENABLING:
+        if st is _ENABLING:
             ramp = self._ramp_s
             frac = 1.0 if ramp <= 0.0 else (now_s - self._t_enter) / ramp
             frac = 0.0 if not frac > 0.0 else (1.0 if frac > 1.0 else frac)
             return tuple(t * frac for t in self._tau_max)
-        if st is SafetyState.SAFE_STOP:
+        if st is _SAFE_STOP:
             frac = 1.0 - (now_s - self._t_enter) / self._fade_s
             frac = 0.0 if not frac > 0.0 else (1.0 if frac > 1.0 else frac)
             return tuple(t * frac for t in self._fade_from)
-        if st is SafetyState.FAULT and self.reaction is Reaction.DAMPING:
+        if st is _FAULT and self.reaction is Reaction.DAMPING:
             return self._d_max
         return (0.0,) * self.n
 
     # ------------------------------------------------------------------ the tick
-    def sensor_stamps_if_fresh(self, now_s: float, interaction_t_s: float,
-                               imu_t_s: float | None, foot_t_s: float | None) -> float:
-        """The sum of the stamps of the sensors that have a timeout, if each is within it
-        (0.0 when none has one); NaN if any is stale or missing. The freshness rule of
-        :meth:`_all_clear`, shared with the controller's fast path
-        (:meth:`exo_codmp.control.safe.SafeController._step_fast`). Written so that NaN
-        fails every comparison."""
-        total = 0.0
-        to = self._to_int
-        if to is not None:
-            if not abs(now_s - interaction_t_s) <= to:
-                return math.nan
-            total += interaction_t_s
-        to = self._to_imu
-        if to is not None:
-            if imu_t_s is None or not abs(now_s - imu_t_s) <= to:
-                return math.nan
-            total += imu_t_s
-        to = self._to_foot
-        if to is not None:
-            if foot_t_s is None or not abs(now_s - foot_t_s) <= to:
-                return math.nan
-            total += foot_t_s
-        return total
-
     def _all_clear(self, now_s: float, inp: SafetyInputs) -> bool:
         """True only if no fault condition holds (the common tick, checked in one pass of
         comparisons); False means "look closely" (:meth:`_conditions` names the reasons).
 
         Every comparison is written so that NaN fails it; finiteness of every value is
-        checked through one sum (finite only if every term is; an overflow to inf just
-        sends the tick to the full check).
+        checked through one sum (finite only if every term is; an overflow just sends the
+        tick to the full check).
         """
         if (inp.actuator_error or inp.bus_error or inp.deadline_missed or inp.operator_stop
                 or not inp.solver_ok or not now_s >= self._last_now):
@@ -353,12 +340,24 @@ class SafetyMonitor:
         temp = inp.actuator_temperature_c
         if not temp <= self._temp_max:
             return False
-        stamps = self.sensor_stamps_if_fresh(now_s, inp.interaction_t_s, inp.imu_t_s,
-                                             inp.foot_t_s)
-        if stamps != stamps:
+        # the sensors that have a timeout are fresh (NaN fails every comparison: a time that
+        # passes its timeout is finite, and so is now_s)
+        to = self._to_int
+        if to is not None and not abs(now_s - inp.interaction_t_s) <= to:
             return False
-        total = now_s + inp.actuator_t_s + temp + sum(q) + sum(qd) + sum(ti) + sum(req)
-        total += sum(inp.other) + stamps
+        to = self._to_imu
+        if to is not None:
+            t_opt = inp.imu_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to:
+                return False
+        to = self._to_foot
+        if to is not None:
+            t_opt = inp.foot_t_s
+            if t_opt is None or not abs(now_s - t_opt) <= to:
+                return False
+        # every other value is finite (math.fsum: plain floats even from numpy scalars; a
+        # finite overflow raises and sends the tick to the full check)
+        total = math.fsum([temp, *q, *qd, *ti, *req, *inp.other])
         if not total - total == 0.0:
             return False
         qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
@@ -399,8 +398,7 @@ class SafetyMonitor:
         since the previous call); the condition holds once it reaches
         ``interaction_stuck_s``. A reading that changes (or is NaN) restarts it; a joint at
         rest adds nothing, so a constant reading at rest never latches. Calling it twice for
-        the same ``now_s`` adds nothing the second time (the controller's fast path and the
-        full step may both call it in one tick). Inputs are assumed finite here (the other
+        the same ``now_s`` adds nothing the second time. Inputs are assumed finite here (the other
         checks judge them); a clock going back adds nothing. Always False when the check is
         off (``interaction_stuck_s = None`` or no interaction sensor).
 
@@ -419,36 +417,18 @@ class SafetyMonitor:
         last = self._stuck_value
         for i in range(self.n):
             v = interaction_nm[i]
-            if v != last[i]:  # changed, or NaN (the common tick: _stuck_joint's first branch)
+            if v != last[i]:  # changed (the common tick), or NaN: the count restarts
                 last[i] = v
                 self._stuck_moving_s[i] = 0.0
                 if v:
                     self._stuck_live[i] = True
-            elif self._stuck_joint(i, v, qd_rad_s[i], now_s - t_prev):
+            elif self._stuck_joint(i, qd_rad_s[i], now_s - t_prev):
                 stuck = True
         return stuck
 
-    def interaction_repeat_one(self, now_s: float, interaction_nm: float,
-                               qd_rad_s: float) -> bool:
-        """:meth:`interaction_stuck` for joint 0 of a one-joint monitor, called by the
-        controller's 1-DoF fast path only on a tick whose reading equals its previous tick's
-        (the common tick, a changed reading, costs the fast path one comparison and no call),
-        with plain finite floats and a finite ``now_s`` not before the last one. Ticks the
-        monitor was not told about count as changes: the count restarts on a reading other
-        than the last one it saw, or after a gap of more than 2.5 ticks (``_stuck_joint``)."""
-        t_prev = self._stuck_t
-        self._stuck_t = now_s
-        return self._stuck_joint(0, interaction_nm, qd_rad_s, now_s - t_prev)
-
-    def _stuck_joint(self, i: int, v: float, qd: float, dt: float) -> bool:
-        """One joint's step of the stuck check (``dt``: time since the previous call)."""
-        last = self._stuck_value
-        if v != last[i]:  # changed, or NaN
-            last[i] = v
-            self._stuck_moving_s[i] = 0.0
-            if v:
-                self._stuck_live[i] = True
-            return False
+    def _stuck_joint(self, i: int, qd: float, dt: float) -> bool:
+        """One joint's step of the stuck check for a reading equal to the last one (``dt``:
+        time since the previous call)."""
         if not 0.0 <= dt <= self._stuck_gap:
             # the first call, NaN, a clock going back, or a gap (ticks not seen, a late
             # tick): the count restarts, so an unseen change can never be counted as frozen
@@ -549,29 +529,37 @@ class SafetyMonitor:
             self._last_now = now_s
         now = self._last_now
         st = self._state
-        if found and st in (SafetyState.ENABLING, SafetyState.ACTIVE, SafetyState.SAFE_STOP):
-            order = list(FaultReason)
-            for reason in sorted(found, key=order.index):
-                self._faults.append(reason)
-                self._counts[reason] += 1
-            self._state = st = SafetyState.FAULT
-        elif st is SafetyState.FAULT:
-            for reason in found:  # newly appearing causes are latched too
-                if reason not in self._faults:
+        if found:
+            if st is _ENABLING or st is _ACTIVE or st is _SAFE_STOP:
+                order = list(FaultReason)
+                for reason in sorted(found, key=order.index):
                     self._faults.append(reason)
                     self._counts[reason] += 1
-        if st is SafetyState.ENABLING and now - self._t_enter >= self._ramp_s:
-            self._state = st = SafetyState.ACTIVE
+                self._state = st = _FAULT
+            elif st is _FAULT:
+                for reason in found:  # newly appearing causes are latched too
+                    if reason not in self._faults:
+                        self._faults.append(reason)
+                        self._counts[reason] += 1
+        elif st is _ENABLING and now - self._t_enter >= self._ramp_s:
+            self._state = st = _ACTIVE
 
         cmd = self._cmd
         n = self.n
-        if st is SafetyState.DISABLED:
+        clip = self._clip
+        if st is _ACTIVE:
+            req = inputs.torque_request_nm
+            limits = self._tau_max
+            for i in range(n):
+                cmd[i] = clip(i, req[i], limits[i])
+            return tuple(cmd)
+        if st is _DISABLED:
             # 0, reached at the rate limit (only differs from 0 just after the reset of a
             # DAMPING fault)
             for i in range(n):
-                cmd[i] = self._clip(i, 0.0, self._tau_max[i])
+                cmd[i] = clip(i, 0.0, self._tau_max[i])
             return tuple(cmd)
-        if st is SafetyState.FAULT:
+        if st is _FAULT:
             if self.reaction is Reaction.ZERO_TORQUE:
                 for i in range(n):
                     cmd[i] = 0.0
@@ -580,16 +568,14 @@ class SafetyMonitor:
             for i in range(n):
                 v = qd[i] if i < len(qd) else 0.0
                 target = -self._b[i] * v if math.isfinite(v) else 0.0
-                cmd[i] = self._clip(i, target, self._d_max[i])
+                cmd[i] = clip(i, target, self._d_max[i])
             return tuple(cmd)
-        limits = self._tau_max if st is SafetyState.ACTIVE else self.limits_nm(now)
+        limits = self.limits_nm(now)  # ENABLING, SAFE_STOP
         req = inputs.torque_request_nm
-        clip = self._clip
         for i in range(n):
             cmd[i] = clip(i, req[i], limits[i])
-        if (st is SafetyState.SAFE_STOP and now - self._t_enter >= self._fade_s
-                and not any(cmd)):
-            self._state = SafetyState.DISABLED
+        if st is _SAFE_STOP and now - self._t_enter >= self._fade_s and not any(cmd):
+            self._state = _DISABLED
         return tuple(cmd)
 
     def _clip(self, i: int, target: float, limit: float) -> float:

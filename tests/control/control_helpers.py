@@ -85,8 +85,8 @@ def exo_gait_run(safe: SafeController, twin: TrackingController, model: LegModel
         _, _, _, kh, khd, _ = gait(t - human_lag_s)
         tau_int = -(150.0 * (q[1] - human_gain * kh) + 1.5 * (qd[1] - human_gain * khd))
         q[0], qd[0] = hip, hipd
-        inp.q[:] = q + rng.normal(0.0, 1e-4, 2)
-        inp.qd[:] = qd + rng.normal(0.0, 5e-3, 2)
+        inp.q[:] = (q + rng.normal(0.0, 1e-4, 2)).tolist()
+        inp.qd[:] = (qd + rng.normal(0.0, 5e-3, 2)).tolist()
         inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0] = kr, kdr, kddr
         inp.interaction_nm[0] = tau_int + rng.normal(0.0, 0.05)
         inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t

@@ -231,8 +231,8 @@ def test_two_actuated_closed_loop(hip_knee_model: LegModel) -> None:
     errs = []
     for k in range(2000):
         hip, hipd, hipdd, kr, kdr, kddr = gait(k * dt)
-        tau = ctrl.step(q, qd, None, A([hip, kr]), A([hipd, kdr]), A([hipdd, kddr]),
-                        np.zeros(2)).copy()
+        tau = A(ctrl.step(q, qd, None, A([hip, kr]), A([hipd, kdr]), A([hipdd, kddr]),
+                          np.zeros(2)))
         qdd = model.forward_dynamics(data, q, qd, tau)
         qd += qdd * dt
         q += qd * dt

@@ -25,9 +25,9 @@ def fill(inp: ControlInputs, k: int, q: np.ndarray, qd: np.ndarray) -> float:
     t = k * DT
     hip, hipd, hipdd, kr, kdr, kddr = gait(t)
     q[0], qd[0] = hip, hipd
-    inp.q[:] = q
-    inp.qd[:] = qd
-    inp.qdd_measured[:] = (hipdd, 0.0)
+    inp.q[:] = q.tolist()
+    inp.qd[:] = qd.tolist()
+    inp.qdd_measured = [hipdd, 0.0]
     inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0] = kr, kdr, kddr
     inp.interaction_nm[0] = 2.0 * math.sin(3 * t)
     inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
@@ -70,8 +70,8 @@ def test_non_finite_input_is_a_fault_not_a_torque(name: str, index: int, value: 
     ctrl, (inp, q, qd, k) = _active()
     t = fill(inp, k, q, qd)
     target = getattr(inp, name)
-    if isinstance(target, np.ndarray):
-        target[index % target.size] = value
+    if isinstance(target, list):
+        target[index % len(target)] = value
     else:
         setattr(inp, name, value)
     cmd = ctrl.step(t, inp)
@@ -102,7 +102,7 @@ def test_any_input_keeps_the_command_within_limits(values: list[float]) -> None:
     t = fill(inp, k, q, qd)
     inp.q[:] = values[0:2]
     inp.qd[:] = values[2:4]
-    inp.qdd_measured[:] = values[4:6]
+    inp.qdd_measured = list(values[4:6])
     inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0], inp.interaction_nm[0] = values[6:10]
     cmd = ctrl.step(t, inp)[0]
     assert math.isfinite(cmd) and abs(cmd) <= 18.0
@@ -146,7 +146,7 @@ def _walk(ctrl: SafeController, inp: ControlInputs, k: int, absurd: dict[int, fl
     t = k * DT
     inp.q[:] = (hip, kr)
     inp.qd[:] = (hipd, kdr)
-    inp.qdd_measured[:] = (hipdd, 0.0)
+    inp.qdd_measured = [hipdd, 0.0]
     inp.q_ref[0], inp.qd_ref[0], inp.qdd_ref[0] = kr, kdr, kddr
     inp.interaction_nm[0] = absurd.get(k, 2.0 * math.sin(3 * t))
     inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t

@@ -1,5 +1,5 @@
 """The safety path under fuzz (issue 13): ``benchmarks/safety_fuzz.py`` (the documented
-command) on 20,000 seeded-random ticks over three controllers (closed-form fast path, OSQP
+command) on 20,000 seeded-random ticks over three controllers (closed form, OSQP
 knee, OSQP hip + knee): 0 commands beyond the torque, torque-rate or position limits. The
 10^6-input run is the benchmark's default (its figures are in docs/controller.md)."""
 
@@ -32,6 +32,6 @@ def test_safety_path_fuzz_has_no_command_beyond_the_limits() -> None:
                                          "FAULT"}
     assert set(r["ticks_per_case"]) == {"exo_closed_form", "knee_osqp", "hip_knee_osqp"}
     assert r["zero_torque_drops"] > 0  # the ZERO_TORQUE reaction happened (and was allowed)
-    FUZZ["safety path (SafeController.step_values)"] += r["inputs"]
+    FUZZ["safety path (SafeController.step)"] += r["inputs"]
     FUZZ["safety path: bad inputs among them"] += r["bad_inputs_total"]
     FUZZ["safety path: commands beyond a limit"] += r["violations_total"]
