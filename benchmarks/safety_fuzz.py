@@ -169,7 +169,7 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
             inp.actuator_t_s = inp.interaction_t_s = t - uniform(0.0, 0.002)
             inp.imu_t_s = t - uniform(0.0, 0.004)
             inp.foot_t_s = None
-            inp.temperature_c = 35.0
+            inp.actuator_temperature_c = 35.0
             inp.actuator_error = inp.bus_error = inp.deadline_missed = False
             inp.operator_stop = False
             now = t
@@ -200,7 +200,7 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
                     inp.imu_t_s = None
                     inp.interaction_t_s = -math.inf
                 elif kind == "temperature":
-                    inp.temperature_c = rng.choice([95.0, math.nan, math.inf])
+                    inp.actuator_temperature_c = rng.choice([95.0, math.nan, math.inf])
                 elif kind in ("actuator_error", "bus_error", "operator_stop"):
                     setattr(inp, kind, True)
                 elif kind == "deadline":

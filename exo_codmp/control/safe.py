@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from mypy_extensions import mypyc_attr
+
 from exo_codmp.config import ControllerConfig, SafetyConfig, check_controller_within_safety
 from exo_codmp.control.qp import TrackingController
 from exo_codmp.model.leg import LegModel
@@ -19,55 +21,48 @@ from exo_codmp.safety.monitor import SafetyInputs, SafetyMonitor, SafetyState
 __all__ = ["ControlInputs", "SafeController"]
 
 
-@dataclass(slots=True)
-class ControlInputs:
-    """One tick's measurements and reference: the named per-tick state of
-    :meth:`SafeController.step`, filled in place by the caller (plain floats in lists).
+@mypyc_attr(native_class=False)  # a SafetyInputs (a non-native class) with the model's state
+@dataclass(slots=True, kw_only=True)
+class ControlInputs(SafetyInputs):
+    """One tick's inputs of :meth:`SafeController.step`: the safety monitor's
+    :class:`~exo_codmp.safety.SafetyInputs` plus the model-space state and reference the QP
+    needs, filled in place by the caller (plain floats in lists).
+
+    The caller fills the joint state and reference below and, of the monitor's fields,
+    ``interaction_nm``, the receive times (``actuator_t_s``, ``interaction_t_s``,
+    ``imu_t_s``, ``foot_t_s``), ``actuator_temperature_c`` and the flags
+    (``actuator_error``, ``bus_error``, ``deadline_missed``, ``operator_stop``).
+    :meth:`SafeController.step` writes the rest (``joint_q_rad``, ``joint_qd_rad_s``,
+    ``torque_request_nm``, ``other``, ``solver_ok``) before the monitor reads them.
 
     Attributes
     ----------
+    nv:
+        Number of joints of the model.
     q, qd, qdd_measured:
         (nv,) joint positions (rad), velocities (rad/s) and measured/estimated
         accelerations (rad/s²; None: zero) in the model's joint order; the actuated entries
         come from the actuator, the measured ones (hip) from the IMU.
     q_ref, qd_ref, qdd_ref:
-        (n_act,) reference of the actuated joints (rad, rad/s, rad/s²; e.g. the Co-DMP knee
-        trajectory).
-    interaction_nm:
-        (n_act,) measured interaction torque at the actuated joints (N·m).
-    actuator_t_s, interaction_t_s, imu_t_s, foot_t_s:
-        Receive time of each input (s, the caller's time base); None: input not present.
-    temperature_c, actuator_error, bus_error, deadline_missed, operator_stop:
-        Actuator temperature (°C) and status flags.
+        (n_joints,) reference of the actuated joints (rad, rad/s, rad/s²; e.g. the Co-DMP
+        knee trajectory).
     """
 
-    nv: int
-    n_act: int
-    q: list[float] = field(init=False)
-    qd: list[float] = field(init=False)
-    qdd_measured: list[float] | None = field(init=False)
-    q_ref: list[float] = field(init=False)
-    qd_ref: list[float] = field(init=False)
-    qdd_ref: list[float] = field(init=False)
-    interaction_nm: list[float] = field(init=False)
-    actuator_t_s: float = -math.inf
-    interaction_t_s: float = -math.inf
-    imu_t_s: float | None = None
-    foot_t_s: float | None = None
-    temperature_c: float = 25.0
-    actuator_error: bool = False
-    bus_error: bool = False
-    deadline_missed: bool = False
-    operator_stop: bool = False
+    nv: int = 1
+    q: list[float] = field(default_factory=list)
+    qd: list[float] = field(default_factory=list)
+    qdd_measured: list[float] | None = field(default_factory=list)
+    q_ref: list[float] = field(default_factory=list)
+    qd_ref: list[float] = field(default_factory=list)
+    qdd_ref: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.q = [0.0] * self.nv
-        self.qd = [0.0] * self.nv
-        self.qdd_measured = [0.0] * self.nv
-        self.q_ref = [0.0] * self.n_act
-        self.qd_ref = [0.0] * self.n_act
-        self.qdd_ref = [0.0] * self.n_act
-        self.interaction_nm = [0.0] * self.n_act
+        SafetyInputs.__post_init__(self)
+        n, nv = self.n_joints, self.nv
+        for name, size in (("q", nv), ("qd", nv), ("qdd_measured", nv), ("q_ref", n),
+                           ("qd_ref", n), ("qdd_ref", n)):
+            if not getattr(self, name):
+                setattr(self, name, [0.0] * size)
 
 
 class SafeController:
@@ -91,7 +86,6 @@ class SafeController:
         self.controller = TrackingController(model, controller, solver=solver)
         self.monitor = SafetyMonitor(safety, model.n_act)
         n = model.n_act
-        self._safety_inputs = SafetyInputs(n_joints=n)
         #: (joint of the monitor, index in the model's joints) per actuated joint
         self._act_joints = list(enumerate(int(i) for i in model.actuated_idx))
         self._meas_idx = [int(i) for i in model.measured_idx]
@@ -99,7 +93,7 @@ class SafeController:
 
     def inputs(self) -> ControlInputs:
         """A fresh :class:`ControlInputs` sized for this model."""
-        return ControlInputs(self.model.nv, self.model.n_act)
+        return ControlInputs(n_joints=self.model.n_act, nv=self.model.nv)
 
     def enable(self, now_s: float) -> bool:
         """Ask the monitor to start (soft start)."""
@@ -139,33 +133,22 @@ class SafeController:
         tau = self.controller.step(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref,
                                    inp.interaction_nm, tau_prev=mon.command_nm,
                                    tau_limit_nm=limits)
-        s = self._safety_inputs
-        jq, jqd = s.joint_q_rad, s.joint_qd_rad_s
+        # the monitor's own view: the actuated joints' state, everything else that must be
+        # finite (the references, the measured joints' state and accelerations), the request
+        jq, jqd = inp.joint_q_rad, inp.joint_qd_rad_s
         try:
             for k, i in self._act_joints:
                 jq[k] = q[i]
                 jqd[k] = qd[i]
-            # everything else that must be finite: the references, the measured joints'
-            # state and accelerations
             other = [*q_ref, *qd_ref, *qdd_ref]
             if qdd_measured is not None:
                 other.extend(qdd_measured)
             for i in self._meas_idx:
                 other.append(q[i])
                 other.append(qd[i])
-            s.other = other
+            inp.other = other
         except (IndexError, TypeError):
             jq[:] = [math.nan] * len(jq)  # unreadable inputs: a NON_FINITE_INPUT fault
-        s.interaction_nm = inp.interaction_nm
-        s.torque_request_nm = tau
-        s.actuator_t_s = inp.actuator_t_s
-        s.interaction_t_s = inp.interaction_t_s
-        s.imu_t_s = inp.imu_t_s
-        s.foot_t_s = inp.foot_t_s
-        s.actuator_temperature_c = inp.temperature_c
-        s.actuator_error = inp.actuator_error
-        s.bus_error = inp.bus_error
-        s.deadline_missed = inp.deadline_missed
-        s.operator_stop = inp.operator_stop
-        s.solver_ok = not self.controller.last_fallback
-        return mon.step(now_s, s)
+        inp.torque_request_nm = tau
+        inp.solver_ok = not self.controller.last_fallback
+        return mon.step(now_s, inp)

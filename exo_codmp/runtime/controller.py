@@ -366,7 +366,7 @@ class ExoController:
             v = qd[k] = a.v_rad_s
             inp.actuator_t_s = a.rx_time_s
             temp = a.temperature_c
-            inp.temperature_c = temp if temp is not None else 25.0
+            inp.actuator_temperature_c = temp if temp is not None else 25.0
             inp.actuator_error = bool(a.error_code) or bool(act.over_temperature)
             m.knee_rad = p
             m.knee_rad_s = v

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
-from control_helpers import gait, knee_plant_step
+from control_helpers import EXO_KD, EXO_KP, exo_only_model, gait, knee_plant_step
 from hypothesis import given
 from hypothesis import strategies as st
 
 from exo_codmp.config import ControllerConfig, OsqpConfig, SafetyConfig
-from exo_codmp.control import ControlInputs, SafeController
+from exo_codmp.control import ControlInputs, SafeController, TrackingController
+from exo_codmp.control.qp import constant_joint_inertia
 from exo_codmp.errors import InputError
 from exo_codmp.model import LegModel
-from exo_codmp.safety import FaultReason, SafetyState
+from exo_codmp.safety import FaultReason, Reaction, SafetyState
 
 DT = 1e-3
 MODEL = LegModel.from_anthropometrics(1.58, 55)
@@ -61,7 +63,7 @@ def test_full_step_enables_tracks_and_stays_in_limits() -> None:
 
 
 FIELDS = ["q", "qd", "qdd_measured", "q_ref", "qd_ref", "qdd_ref", "interaction_nm",
-          "actuator_t_s", "interaction_t_s", "imu_t_s", "temperature_c"]
+          "actuator_t_s", "interaction_t_s", "imu_t_s", "actuator_temperature_c"]
 
 
 @given(name=st.sampled_from(FIELDS), index=st.integers(0, 1),
@@ -207,3 +209,92 @@ def test_stale_imu_and_operator_stop_through_the_full_step() -> None:
 def test_controller_limits_must_fit_the_safety() -> None:
     with pytest.raises(InputError):
         SafeController(MODEL, ControllerConfig(qd_max_rad_s=(20.0,)), SafetyConfig())
+
+
+# ------------------------------------------------------------------ the runtime's configuration
+@pytest.fixture(scope="module")
+def exo_model(tmp_path_factory: pytest.TempPathFactory) -> LegModel:
+    return exo_only_model(Path(tmp_path_factory.mktemp("exo")))
+
+
+def _exo_active(model: LegModel, stuck_s: float = 0.05) -> tuple[SafeController, ControlInputs]:
+    """The runtime's configuration (exo-only link, Kp 3000 / Kd 110, closed form), ACTIVE
+    after 60 ticks of a knee at rest with a changing interaction reading."""
+    cc = ControllerConfig(kp=EXO_KP, kd=EXO_KD, solver="closed_form")
+    sc = SafetyConfig(enable_ramp_s=0.05, interaction_max_nm=(60.0,), imu_timeout_s=0.02,
+                      interaction_stuck_s=stuck_s)
+    ctrl = SafeController(model, cc, sc)
+    inp = ctrl.inputs()
+    inp.q[:] = [0.2, 0.6]
+    inp.q_ref[0] = 0.6
+    for k in range(60):
+        t = k * DT
+        inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
+        inp.interaction_nm[0] = 1.0 + 1e-3 * (k % 2)
+        ctrl.step(t, inp)
+        if k == 0:
+            assert ctrl.enable(t)
+    assert ctrl.monitor.state is SafetyState.ACTIVE
+    return ctrl, inp
+
+
+def test_a_frozen_reading_latches_when_its_moving_time_reaches_the_limit(
+        exo_model: LegModel) -> None:
+    """Through the full step (the runtime's tick): the interaction reading freezes while the
+    knee moves at 2 rad/s; SENSOR_STUCK latches on the first tick whose frozen moving time
+    (the sum of the intervals since the reading last changed, the documented rule) reaches
+    ``interaction_stuck_s``, not a tick later."""
+    stuck_s = 0.05
+    ctrl, inp = _exo_active(exo_model, stuck_s)
+    inp.qd[1] = 2.0
+    moving = 0.0
+    prev_t = math.nan
+    expected = None
+    for k in range(60, 200):
+        t = k * DT
+        inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
+        inp.q[1] = 0.6 + 2.0 * (t - 0.06)  # the knee moves at 2 rad/s
+        inp.q_ref[0] = inp.q[1]
+        if k < 100:  # the reading changes every tick, the last time at tick 99
+            inp.interaction_nm[0] = 1.0 + 1e-3 * (k % 2)
+        else:  # frozen since tick 99
+            moving += t - prev_t
+            if expected is None and moving >= stuck_s:
+                expected = k
+        prev_t = t
+        ctrl.step(t, inp)
+        if FaultReason.SENSOR_STUCK in ctrl.monitor.faults:
+            assert k == expected, (k, expected)
+            break
+    else:
+        raise AssertionError("SENSOR_STUCK never latched")
+    assert ctrl.monitor.reaction is Reaction.DAMPING
+
+
+def test_no_measured_acceleration_is_zero(exo_model: LegModel) -> None:
+    """``qdd_measured = None`` and a list of zeros give the same commands."""
+    a, inp_a = _exo_active(exo_model)
+    b, inp_b = _exo_active(exo_model)
+    inp_a.qdd_measured = None
+    for k in range(60, 120):
+        t = k * DT
+        for inp in (inp_a, inp_b):
+            inp.actuator_t_s = inp.interaction_t_s = inp.imu_t_s = t
+            inp.q[1] = 0.6 + 0.001 * (k - 60)
+            inp.qd[:] = [0.1, 0.5]
+            inp.interaction_nm[0] = 1.5 + 1e-3 * (k % 2)
+        assert a.step(t, inp_a) == b.step(t, inp_b)
+    assert a.monitor.state is SafetyState.ACTIVE and a.monitor.fault is None
+
+
+def test_constant_joint_inertia(exo_model: LegModel) -> None:
+    """The knee of the exo-only model is a leaf joint: its M_ii is a constant (checked here
+    against Pinocchio's CRBA at random configurations); the hip carries the knee."""
+    data = exo_model.create_data()
+    m = constant_joint_inertia(exo_model, data, 1)
+    assert m is not None and m == pytest.approx(0.04386, rel=1e-3)
+    for q in np.random.default_rng(1).uniform(-3, 3, (20, 2)):
+        assert float(exo_model.mass_matrix(data, q)[1, 1]) == m
+    assert constant_joint_inertia(exo_model, data, 0) is None
+    hip = LegModel.from_anthropometrics(1.58, 55.0, actuated=("hip",))
+    assert TrackingController(hip, ControllerConfig()).constant_inertia is None
