@@ -235,10 +235,10 @@ class ExoController:
             raise InputError(f"the recorder needs the {len(SESSION_COLUMNS)} session columns",
                              key="recorder")
         # positions of the signals the tick reads in each sensor's values (-1: not sent)
-        self._int_i = self._signal_index(interaction, "torque_nm")
-        self._imu_i = (self._signal_index(imu, "hip_angle_rad"),
+        self._torque_signal_pos = self._signal_index(interaction, "torque_nm")
+        self._hip_signal_pos = (self._signal_index(imu, "hip_angle_rad"),
                        self._signal_index(imu, "hip_rate_rad_s"))
-        self._foot_i = (self._signal_index(foot, "heel_force_n"),
+        self._foot_signal_pos = (self._signal_index(foot, "heel_force_n"),
                         self._signal_index(foot, "toe_force_n"))
         self._tau_max = float(min(safe.monitor.config.tau_max_nm))
         prof = actuator.profile
@@ -386,7 +386,7 @@ class ExoController:
             flags = s.flags
             bad = rejected or (bool(flags) and ("amplifier_fault" in flags
                                                 or "overload" in flags))
-            i = self._int_i
+            i = self._torque_signal_pos
             tau_i = math.nan if bad or i < 0 else s.values[i]
             inp.interaction_nm[0] = self._qp_sign * tau_i
             inp.interaction_t_s = s.rx_time_s
@@ -404,7 +404,7 @@ class ExoController:
             self._imu_malformed = mal
             if s is not None and "sensor_fault" not in s.flags and not rejected:
                 vals = s.values
-                i, j = self._imu_i
+                i, j = self._hip_signal_pos
                 q[h] = vals[i] if i >= 0 else math.nan
                 qd[h] = vals[j] if j >= 0 else math.nan
                 inp.imu_t_s = s.rx_time_s
@@ -418,7 +418,7 @@ class ExoController:
             s = self.foot.latest
             if s is not None and "sensor_fault" not in s.flags:
                 vals = s.values
-                i, j = self._foot_i
+                i, j = self._foot_signal_pos
                 m.heel_force_n = vals[i] if i >= 0 else math.nan
                 m.toe_force_n = vals[j] if j >= 0 else math.nan
                 inp.foot_t_s = s.rx_time_s
