@@ -407,8 +407,9 @@ class TrackingController:
              tau_limit_nm: Sequence[float] | None = None) -> list[float]:
         """One tick: model update, QP (or closed form), fallback, final clip.
 
-        Plain Python floats in lists are the fast input (the runtime's); any sequence of
-        numbers (numpy arrays included) is accepted.
+        Lists of plain Python floats are the input (the runtime's). Any sequence of numbers
+        is read (numpy arrays too, but their scalars' arithmetic warns on absurd values:
+        pass ``array.tolist()``).
 
         Parameters
         ----------
@@ -448,12 +449,12 @@ class TrackingController:
         for i in range(n):
             lim = tmax[i]
             if tau_limit_nm is not None:
-                tl = tau_limit_nm[i]
+                tl = float(tau_limit_nm[i])
                 if not tl > 0.0:  # NaN or <= 0
                     tl = 0.0
                 if tl < lim:
                     lim = tl
-            p = last[i] if tau_prev is None else tau_prev[i]
+            p = last[i] if tau_prev is None else float(tau_prev[i])
             if not p - p == 0.0:  # NaN or inf
                 p = 0.0
             p = -lim if p < -lim else (lim if p > lim else p)

@@ -338,7 +338,8 @@ def test_output_always_finite_and_within_torque_and_rate_limits(case, data) -> N
     q_ref, qd_ref, qdd_ref, ti = (data.draw(_vec(n)) for _ in range(4))
     prev = data.draw(st.lists(st.floats(-18, 18), min_size=n, max_size=n))
     limit = data.draw(st.one_of(st.none(), st.lists(WILD, min_size=n, max_size=n)))
-    tau = ctrl.step(q, qd, qdd_m, q_ref, qd_ref, qdd_ref, ti, tau_prev=prev, tau_limit_nm=limit)
+    tau = np.array(ctrl.step(*(x.tolist() for x in (q, qd, qdd_m, q_ref, qd_ref, qdd_ref, ti)),
+                             tau_prev=prev, tau_limit_nm=limit))
     lim = np.full(n, 18.0)
     if limit is not None:
         lim = np.minimum(lim, [x if x > 0 else 0.0 for x in limit])
