@@ -2,12 +2,12 @@
 
 Run: ``python3 benchmarks/safety_fuzz.py [--inputs 1000000] [--seed 13]``
 
-Drives the real public step function, ``SafeController.step_values`` (model update, tracking
+Drives the real public step function, ``SafeController.step`` (model update, tracking
 QP or closed form, fallback, safety monitor, its final clip), through seeded-random episodes
 of three controllers in turn:
 
 - ``exo_closed_form``: the runtime's configuration (the bench's exo-only model, gains Kp 3000 /
-  Kd 110, the closed form and its 1-DoF fast path); half of the inputs;
+  Kd 110, the closed form); half of the inputs;
 - ``knee_osqp``: the anthropometric leg (participant 11 of Table I), knee actuated, OSQP;
 - ``hip_knee_osqp``: hip and knee actuated, OSQP, per-joint limits (30/18 N·m).
 
@@ -169,7 +169,7 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
             inp.actuator_t_s = inp.interaction_t_s = t - uniform(0.0, 0.002)
             inp.imu_t_s = t - uniform(0.0, 0.004)
             inp.foot_t_s = None
-            inp.temperature_c = 35.0
+            inp.actuator_temperature_c = 35.0
             inp.actuator_error = inp.bus_error = inp.deadline_missed = False
             inp.operator_stop = False
             now = t
@@ -200,7 +200,7 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
                     inp.imu_t_s = None
                     inp.interaction_t_s = -math.inf
                 elif kind == "temperature":
-                    inp.temperature_c = rng.choice([95.0, math.nan, math.inf])
+                    inp.actuator_temperature_c = rng.choice([95.0, math.nan, math.inf])
                 elif kind in ("actuator_error", "bus_error", "operator_stop"):
                     setattr(inp, kind, True)
                 elif kind == "deadline":
@@ -215,7 +215,10 @@ def fuzz(inputs: int, seed: int = 13, p_bad: float = 0.015) -> dict[str, Any]:
                     case.frozen = float(tis[-1]) if isinstance(tis[-1], float) else 0.0
                     case.frozen_left = rng.randint(100, 600)
             prev = case.prev
-            cmd = ctrl.step_values(now, inp, q, qd, qms, refs, tis)
+            n = case.n
+            inp.q, inp.qd, inp.qdd_measured, inp.interaction_nm = q, qd, qms, tis
+            inp.q_ref, inp.qd_ref, inp.qdd_ref = refs[:n], refs[n:2 * n], refs[2 * n:]
+            cmd = ctrl.step(now, inp)
             st = mon.state
             states[st.name] += 1
             per_case[case.name] += 1
