@@ -16,11 +16,11 @@ import can
 from exo_codmp.errors import InputError
 from exo_codmp.hw.profiles import ActuatorProfile, load_actuator_profile, load_sensor_profile
 from exo_codmp.runtime.clock import Clock
-from sim_bench.faults import FaultLink
+from sim_bench.faults import FaultLink, FaultSpec
 from sim_bench.firmware import ActuatorEmulator
 from sim_bench.plant import G, LegPlant
 from sim_bench.scenario import Scenario, load_scenario
-from sim_bench.sensors import SensorEmulator
+from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator
 from sim_bench.transports import LockstepBus, open_bench_bus
 from sim_bench.walker import Walker
 
@@ -34,7 +34,9 @@ SENSOR_NOISE = {"torque_nm": 0.05, "heel_force_n": 2.0, "toe_force_n": 2.0,
 class BenchTruth(NamedTuple):
     """Ground truth at ``t_s`` (SI; knee flexion +, interaction + = exo flexes the knee).
 
-    A named tuple (cheap to build every tick); ``to_dict()`` for JSON."""
+    The one truth of the bench: what a run logs per tick and what the emulated sensors encode
+    (the field names :data:`sim_bench.sensors.SIGNAL_SOURCES` maps each signal to). A named
+    tuple (cheap to build every tick); ``to_dict()`` for JSON."""
 
     t_s: float
     hip_rad: float
@@ -53,6 +55,11 @@ class BenchTruth(NamedTuple):
     stance: bool
     motor_mode: bool
     actuator_temperature_c: float
+    hip_rate_rad_s: float
+    heel_force_n: float
+    toe_force_n: float
+    heel_contact: bool
+    toe_contact: bool
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self._asdict())
@@ -92,7 +99,7 @@ class Bench:
             noise = ({s.name: SENSOR_NOISE.get(s.name, 0.0) for s in prof.signals}
                      if dev.sensor_noise else None)
             emu = SensorEmulator(prof, role, noise_std=noise, seed=sc.seed, stream=100 + k)
-            missing = [s for s in emu.signal_names if s not in _TRUTH_SIGNALS]
+            missing = [s for s in emu.signal_names if s not in SIGNAL_SOURCES]
             if missing:
                 raise InputError(f"sensor profile {name!r} has signal {missing[0]!r} the bench "
                                  "cannot emulate", source=sc.source, key=f"devices.{role}")
@@ -113,14 +120,13 @@ class Bench:
         knee = self.walker.knee_reference()
         self.plant.reset(hip_rad=hip[0], knee_rad=knee[0], hip_v_rad_s=hip[1],
                          knee_v_rad_s=knee[1])
-        self.actuator.set_kinematics(self.plant.state.q[2], self.plant.state.v[2])
+        self.actuator.set_kinematics(self.plant.last_q[2], self.plant.last_v[2])
         self._tau_muscle = 0.0
         self._tau_act = 0.0
         self._reboot_state: dict[int, bool] = {}
         self._cadence_scale = 1.0
         self._has_windows = bool(sc.events) or any(
             f.kind in ("actuator_reboot", "actuator_error") for f in sc.faults)
-        self._has_sensor_faults = any(f.kind.startswith("sensor_") for f in sc.faults)
         self.interface = interface
         self.channel = channel
         self._owns_bus = bus is None
@@ -133,23 +139,17 @@ class Bench:
         self.frames_received = 0
         self.send_errors = 0
         self._closed = False
-        # per sensor: (emulator, role, ((signal name, truth key), ...)), built once
-        self._sensor_plan = [(emu, emu.role, tuple((name, _TRUTH_SIGNALS[name])
-                                                   for name in emu.signal_names))
-                             for emu in self.sensors]
         self._has_spontaneous = any(f.kind in ("bus_off", "error_frames", "unknown_id")
                                     for f in sc.faults)
-        # the fault-free sensor path: per sensor (emulator, indices into _sensor_truth() of its
-        # value signals, heel_contact mask, toe_contact mask, is the foot sensor, needs the
-        # foot truth)
-        keys = ("interaction_nm", "heel_force_n", "toe_force_n", "hip_rad", "hip_rate_rad_s")
-        self._sensor_fast = []
-        for emu, role, sources in self._sensor_plan:
-            idx = tuple(keys.index(key) for _, key in sources)
-            self._sensor_fast.append((emu, idx, emu.flag_mask("heel_contact"),
-                                      emu.flag_mask("toe_contact"), role == "foot",
-                                      role == "foot" or 1 in idx or 2 in idx))
-        self._sensor_faults = [f for f in sc.faults if f.kind.startswith("sensor_")]
+        fields = BenchTruth._fields
+        #: Per sensor, built once: what :meth:`_sensor_frames` reads of the truth.
+        self._sensor_plan = [_SensorPlan(
+            emu, tuple(fields.index(SIGNAL_SOURCES[name]) for name in emu.signal_names),
+            emu.flag_mask("heel_contact") if emu.role == "foot" else 0,
+            emu.flag_mask("toe_contact") if emu.role == "foot" else 0,
+            tuple(f for f in sc.faults if f.kind.startswith("sensor_")
+                  and f.params["sensor"] == emu.role)) for emu in self.sensors]
+        self._truth: BenchTruth | None = None  # truth() at t_s, until the state changes
         # _apply_windows: the windows' edges; nothing changes between two of them
         edges = {t for f in sc.faults if f.kind in ("actuator_reboot", "actuator_error")
                  for t in (f.start_s, f.end_s)}
@@ -211,70 +211,39 @@ class Bench:
         return can.BusState.ERROR if self.link.bus_off(self.t_s) else can.BusState.ACTIVE
 
     def truth(self) -> BenchTruth:
-        """Ground truth now (cheap enough to sample every tick)."""
-        q0, q1, q2 = self.plant.state.q.tolist()
-        _, v1, v2 = self.plant.state.v.tolist()
-        prm = self.plant.params
-        ws = self.walker.state
+        """Ground truth now (cheap enough to sample every tick: built once per bench time,
+        the sensors and a per-tick log share it)."""
+        cached = self._truth
+        if cached is not None and cached.t_s == self.t_s:
+            return cached
+        plant, walker = self.plant, self.walker
+        q0, q1, q2 = plant.last_q
+        v0, v1, v2 = plant.last_v
+        ws = walker.state
         frac = (ws.phase_rad % (2 * math.pi)) / (2 * math.pi)
-        stance = ws.standing or frac < self.walker.params.toe_off
-        return BenchTruth(
+        heel, toe, foot_stance, load = walker.foot_truth()
+        heel_share = 0.5 if heel and toe else 1.0 if heel else 0.0  # the load split
+        truth = BenchTruth(
             t_s=self.t_s, hip_rad=q0, knee_human_rad=q1, knee_exo_rad=q2,
             knee_human_rad_s=v1, knee_exo_rad_s=v2,
-            interaction_nm=prm.cuff_stiffness_nm_rad * (q2 - q1)
-            + prm.cuff_damping_nms_rad * (v2 - v1),
+            interaction_nm=plant.interaction_torque(plant.last_q, plant.last_v),
             actuator_torque_nm=self._tau_act, muscle_torque_nm=self._tau_muscle,
-            walker_knee_ref_rad=self.walker.knee_reference()[0],
+            walker_knee_ref_rad=walker.knee_reference()[0],
             walker_phase_rad=ws.phase_rad,
             walker_cadence_hz=ws.omega_rad_s / (2 * math.pi),
             walker_amplitude_rad=ws.amplitude_rad, gait_cycles=ws.cycles,
-            stance=stance, motor_mode=self.actuator.motor_mode,
-            actuator_temperature_c=self.actuator.temperature_c)
-
-    def truth_core(self) -> tuple[float, float, float, float, float, int, float]:
-        """The ground truth a bench run logs every tick, as :meth:`truth` computes it:
-        ``(t_s, knee_exo_rad, knee_human_rad, interaction_nm, actuator_torque_nm,
-        gait_cycles, walker_knee_ref_rad)``, without building the whole :class:`BenchTruth`."""
-        st = self.plant.state
-        _, q1, q2 = st.q.tolist()
-        _, v1, v2 = st.v.tolist()
-        prm = self.plant.params
-        return (self.t_s, q2, q1, prm.cuff_stiffness_nm_rad * (q2 - q1)
-                + prm.cuff_damping_nms_rad * (v2 - v1), self._tau_act, self.walker.state.cycles,
-                self.walker.knee_reference()[0])
+            stance=ws.standing or frac < walker.params.toe_off,
+            motor_mode=self.actuator.motor_mode,
+            actuator_temperature_c=self.actuator.temperature_c,
+            hip_rate_rad_s=v0, heel_force_n=load * heel_share,
+            toe_force_n=load * (1.0 - heel_share) if foot_stance else 0.0,
+            heel_contact=heel, toe_contact=toe)
+        self._truth = truth
+        return truth
 
     def faults_injected(self) -> list[dict[str, Any]]:
         """The faults whose window has started by now (``FaultSpec.to_dict()``)."""
         return [f.to_dict() for f in self.link.faults if f.start_s <= self.t_s]
-
-    def truth_values(self) -> dict[str, float]:
-        """The quantities the sensors encode (keys of ``sensors.SIGNAL_SOURCES`` values)."""
-        (interaction, heel_force, toe_force, hip, hip_rate, heel,
-         toe) = self._sensor_truth(self.plant.state.q.tolist(), self.plant.state.v.tolist())
-        return {"interaction_nm": interaction, "heel_force_n": heel_force,
-                "toe_force_n": toe_force, "hip_rad": hip, "hip_rate_rad_s": hip_rate,
-                "heel": heel, "toe": toe}
-
-    def _sensor_truth(self, q: tuple[float, float, float] | list[float],
-                      v: tuple[float, float, float] | list[float]
-                      ) -> tuple[float, float, float, float, float, float, float]:
-        """``(interaction_nm, heel_force_n, toe_force_n, hip_rad, hip_rate_rad_s, heel, toe)``
-        for the plant state ``q``, ``v`` (Python floats) and the walker's phase."""
-        heel_force, toe_force, heel, toe = self._foot_truth()
-        prm = self.plant.params
-        return (prm.cuff_stiffness_nm_rad * (q[2] - q[1]) + prm.cuff_damping_nms_rad
-                * (v[2] - v[1]), heel_force, toe_force, q[0], v[0], heel, toe)
-
-    def _foot_truth(self) -> tuple[float, float, float, float]:
-        """``(heel_force_n, toe_force_n, heel, toe)``: the foot load split by the switches."""
-        heel, toe, stance, load = self.walker.foot_truth()
-        heel_share = 0.0
-        if heel and toe:
-            heel_share = 0.5
-        elif heel:
-            heel_share = 1.0
-        return (load * heel_share, load * (1.0 - heel_share) if stance else 0.0, float(heel),
-                float(toe))
 
     # -- bus I/O -----------------------------------------------------------------------------
     def _send(self, msg: can.Message, t_s: float) -> None:
@@ -384,35 +353,24 @@ class Bench:
             self.walker.set_standing(standing)
 
     def _sensor_frames(self, t_s: float, direct: bool) -> None:
-        """Frames of the sensors due at ``t_s`` (state: ``plant.last_q``/``last_v``), into the
-        link, or (``direct``: :meth:`FaultLink.passthrough` holds) onto the bus at once."""
-        if self._sensor_faults and any(f.start_s <= t_s < f.end_s for f in self._sensor_faults):
-            self._sensor_frames_general(t_s, direct)
-            return
-        # the _sensor_truth() entries, filled as the sensors due need them (the foot part only
-        # when the foot sensor is due)
-        truth: list[float] | None = None
-        foot_done = False
+        """Frames of the sensors due at ``t_s`` (the state: :meth:`truth`), into the link, or
+        (``direct``: :meth:`FaultLink.passthrough` holds) onto the bus at once, in order."""
+        truth: BenchTruth | None = None
         out: list[can.Message] = []
-        for emu, idx, heel_mask, toe_mask, foot, needs_foot in self._sensor_fast:
+        for plan in self._sensor_plan:
+            emu = plan.emulator
             if not t_s + 1e-12 >= emu.next_due_s:  # emu.due(t_s)
                 continue
             if truth is None:
-                q, v = self.plant.last_q, self.plant.last_v
-                prm = self.plant.params
-                truth = [prm.cuff_stiffness_nm_rad * (q[2] - q[1]) + prm.cuff_damping_nms_rad
-                         * (v[2] - v[1]), 0.0, 0.0, q[0], v[0], 0.0, 0.0]
-            status = 0
-            if needs_foot:
-                if not foot_done:
-                    truth[1], truth[2], truth[5], truth[6] = self._foot_truth()
-                    foot_done = True
-                if foot:
-                    if truth[5] > 0.5:
-                        status |= heel_mask
-                    if truth[6] > 0.5:
-                        status |= toe_mask
-            msg = emu.frame_values([truth[i] for i in idx], t_s, status)
+                truth = self.truth()
+            values = [truth[i] for i in plan.truth_fields]
+            status = ((plan.heel_mask if truth.heel_contact else 0)
+                      | (plan.toe_mask if truth.toe_contact else 0))
+            faults = plan.faults
+            if faults and any(f.start_s <= t_s < f.end_s for f in faults):
+                msg = self._faulty_frame(plan, values, status, t_s)
+            else:
+                msg = emu.frame_values(values, t_s, status)
             if direct:
                 out.append(msg)
             else:
@@ -420,43 +378,25 @@ class Bench:
         if out:  # direct: all at t_s, in order
             self._emit(out, self.link.direct_to_host(t_s, len(out)))
 
-    def _sensor_frames_general(self, t_s: float, direct: bool) -> None:
-        """:meth:`_sensor_frames` while a sensor fault is active (the emulators' general path)."""
-        truth: dict[str, float] | None = None
-        for emu, role, sources in self._sensor_plan:
-            if not t_s + 1e-12 >= emu.next_due_s:  # emu.due(t_s)
-                continue
-            if truth is None:
-                truth = self.truth_values()
-            values = {name: truth[key] for name, key in sources}
-            flags = []
-            if role == "foot":
-                if truth["heel"] > 0.5:
-                    flags.append("heel_contact")
-                if truth["toe"] > 0.5:
-                    flags.append("toe_contact")
-            if self._has_sensor_faults:
-                link = self.link
-                stuck_faults = [f for f in link.active("sensor_stuck", t_s)
-                                if f.params["sensor"] == role]
-                stuck = bool(stuck_faults)
-                counting = any(f.params["counter"] == "running" for f in stuck_faults)
-                nan: list[str] = []
-                for f in link.active("sensor_nan", t_s):
-                    if f.params["sensor"] == role:
-                        sig = f.params["signal"]
-                        nan.extend([sig] if sig else emu.signal_names)
-                spikes = {f.params["signal"]: f.params["magnitude"]
-                          for f in link.active("sensor_spike", t_s)
-                          if f.params["sensor"] == role}
-                msg = emu.frame(values, t_s, flags=flags, stuck=stuck, nan_signals=nan,
-                                spikes=spikes, stuck_counter_runs=counting)
-            else:
-                msg = emu.frame(values, t_s, flags=flags)
-            if direct:
-                self._send(msg, self.link.direct_to_host(t_s))
-            else:
-                self.link.to_host(msg, t_s, role)
+    def _faulty_frame(self, plan: _SensorPlan, values: list[float], status: int,
+                      t_s: float) -> can.Message:
+        """The frame of a sensor while one of its faults is active (stuck, NaN, spike)."""
+        emu = plan.emulator
+        active = [f for f in plan.faults if f.active(t_s)]
+        stuck = [f for f in active if f.kind == "sensor_stuck"]
+        nan: list[str] = []
+        for f in active:
+            if f.kind == "sensor_nan":
+                sig = f.params["signal"]
+                nan.extend([sig] if sig else emu.signal_names)
+        spikes = {f.params["signal"]: f.params["magnitude"] for f in active
+                  if f.kind == "sensor_spike"}
+        flags = [name for name, mask in (("heel_contact", plan.heel_mask),
+                                         ("toe_contact", plan.toe_mask)) if status & mask]
+        return emu.frame(dict(zip(emu.signal_names, values, strict=True)), t_s, flags=flags,
+                         stuck=bool(stuck), nan_signals=nan, spikes=spikes,
+                         stuck_counter_runs=any(f.params["counter"] == "running"
+                                                for f in stuck))
 
     # -- time --------------------------------------------------------------------------------
     def step(self, dt_s: float | None = None) -> None:
@@ -510,9 +450,7 @@ class Bench:
             if self._has_spontaneous:  # error frames, unknown ids, bus-off marks
                 for t_sp, msg in link.spontaneous(ts, ts + h):
                     self._send(msg, t_sp)
-            # python floats of the state (the same IEEE values as the numpy scalars)
-            q = plant.state.q.tolist()
-            v = plant.state.v.tolist()
+            q, v = plant.last_q, plant.last_v  # the state as Python floats
             act.theta_rad, act.omega_rad_s = q[2], v[2]  # act.set_kinematics(q2, v2)
             tau_act = act.output_torque(h)
             kin = walker.kinematics()
@@ -520,15 +458,17 @@ class Bench:
             ff = plant.knee_feedforward(hip, knee) if feedforward else 0.0
             tau_m = walker.muscle_torque(q[1], v[1], ff, knee)
             t_end = ts + h
-            tau_int = plant.advance(h, q, v, hip, tau_m, tau_act)
+            tau_int = plant.step(h, hip=hip, tau_muscle_nm=tau_m, tau_actuator_nm=tau_act)
             walker.advance(h, t_end, tau_int, kin)
             self._tau_act, self._tau_muscle = tau_act, tau_m
             self.t_s = t_end
+            self._truth = None  # the state moved
             self._sensor_frames(t_end, direct)
         self._k += n
         self.t_s = t_start + dt
         if not direct:
             self._deliver(self.t_s)
+            self._truth = None  # the firmware may have changed mode
 
     def run(self, duration_s: float | None = None, *, clock: Clock | None = None) -> None:
         """Run alone for ``duration_s`` (default: the scenario's): lockstep as fast as possible
@@ -548,6 +488,11 @@ def _replace(obj: Any, **changes: Any) -> Any:
     return dataclasses.replace(obj, **changes)
 
 
-_TRUTH_SIGNALS = {"torque_nm": "interaction_nm", "heel_force_n": "heel_force_n",
-                  "toe_force_n": "toe_force_n", "hip_angle_rad": "hip_rad",
-                  "hip_rate_rad_s": "hip_rate_rad_s"}
+class _SensorPlan(NamedTuple):
+    """What the bench reads of the truth for one sensor, built once."""
+
+    emulator: SensorEmulator
+    truth_fields: tuple[int, ...]  # BenchTruth positions of its value signals, in order
+    heel_mask: int  # status bits set on heel / toe contact (the foot sensor; else 0)
+    toe_mask: int
+    faults: tuple[FaultSpec, ...]  # the sensor faults aimed at it

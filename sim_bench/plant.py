@@ -37,10 +37,19 @@ from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 
-__all__ = ["G", "LegPlant", "PlantParams", "PlantState", "Segment", "segments_from_winter"]
+__all__ = ["G", "LegPlant", "PlantParams", "PlantState", "Segment", "cuff_torque_nm",
+           "segments_from_winter"]
 
 #: Standard gravity (m/s^2).
 G = 9.81
+
+
+def cuff_torque_nm(stiffness_nm_rad: float, damping_nms_rad: float,
+                   q: tuple[float, float, float] | list[float],
+                   v: tuple[float, float, float] | list[float]) -> float:
+    """The cuff's torque on the human knee (N m) at ``q = (hip, knee_h, knee_x)`` (rad) and
+    ``v`` (rad/s): ``k (q_x - q_h) + d (v_x - v_h)``; + = the exoskeleton flexes the knee."""
+    return stiffness_nm_rad * (q[2] - q[1]) + damping_nms_rad * (v[2] - v[1])
 
 
 @mypyc_attr(native_class=False)  # a config: its own checks name the key
@@ -160,6 +169,21 @@ class _StepConstants:
         self.f_coul = p.friction_coulomb_nm
 
 
+def _limit_nm(c: _StepConstants, q: float, v: float) -> float:
+    """The knee's joint-limit torque (N m) at ``q`` (rad), ``v`` (rad/s): a spring-damper
+    beyond ``[knee_min_rad, knee_max_rad]``, 0 inside."""
+    if q > c.q_hi:
+        return -c.k_lim * (q - c.q_hi) - (c.d_lim * v)
+    if q < c.q_lo:
+        return -c.k_lim * (q - c.q_lo) - (c.d_lim * v)
+    return 0.0
+
+
+def _friction_nm(viscous_nms_rad: float, coulomb_nm: float, v: float) -> float:
+    """Actuator output friction (N m) at joint velocity ``v``: viscous + smoothed Coulomb."""
+    return -viscous_nms_rad * v - coulomb_nm * math.tanh(v / 0.05)
+
+
 def _add_segment(model: pin.Model, joint_id: int, seg: Segment, offset_z: float = 0.0) -> None:
     """Attach ``seg`` to ``joint_id`` hanging down (-z) from the joint, starting at ``offset_z``."""
     lever = np.array([0.0, 0.0, offset_z - seg.com_from_proximal_m])
@@ -206,8 +230,9 @@ class LegPlant:
         self._tau0 = np.zeros(3)
         self._tau1 = np.array([1.0, 0.0, 0.0])
         self._consts = _StepConstants(p)
-        #: The state after the last :meth:`step` as Python floats ``(hip, knee_h, knee_x)``
-        #: (``state.q`` / ``state.v`` are the reference: a caller may change them).
+        #: The state after the last :meth:`reset` or :meth:`step` as Python floats
+        #: ``(hip, knee_h, knee_x)`` (``state.q`` / ``state.v`` are the reference: a caller
+        #: may change them; :meth:`step` reads them).
         self.last_q: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.last_v: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.last_interaction_nm = 0.0
@@ -246,27 +271,22 @@ class LegPlant:
         """Human and exoskeleton knee both at ``knee_rad`` (cuff relaxed)."""
         self.state = PlantState(q=np.array([hip_rad, knee_rad, knee_rad]),
                                 v=np.array([hip_v_rad_s, knee_v_rad_s, knee_v_rad_s]))
+        self.last_q = (float(hip_rad), float(knee_rad), float(knee_rad))
+        self.last_v = (float(hip_v_rad_s), float(knee_v_rad_s), float(knee_v_rad_s))
 
-    def interaction_torque(self) -> float:
-        """Cuff torque on the human knee (N m); + = exoskeleton pushes the knee into flexion."""
+    def interaction_torque(self, q: tuple[float, float, float] | list[float] | None = None,
+                           v: tuple[float, float, float] | list[float] | None = None) -> float:
+        """Cuff torque on the human knee (N m) at ``q``, ``v`` (default: :attr:`state`);
+        + = exoskeleton pushes the knee into flexion (:func:`cuff_torque_nm`)."""
         p = self.params
-        q, v = self.state.q, self.state.v
-        return p.cuff_stiffness_nm_rad * (q[2] - q[1]) + p.cuff_damping_nms_rad * (v[2] - v[1])
-
-    def _limit_torque(self, q: float, v: float) -> float:
-        p = self.params
-        if q > p.knee_max_rad:
-            return -p.knee_limit_stiffness_nm_rad * (q - p.knee_max_rad) - (
-                p.knee_limit_damping_nms_rad * v)
-        if q < p.knee_min_rad:
-            return -p.knee_limit_stiffness_nm_rad * (q - p.knee_min_rad) - (
-                p.knee_limit_damping_nms_rad * v)
-        return 0.0
+        return cuff_torque_nm(p.cuff_stiffness_nm_rad, p.cuff_damping_nms_rad,
+                              self.state.q.tolist() if q is None else q,
+                              self.state.v.tolist() if v is None else v)
 
     def friction_torque(self, v_x: float) -> float:
         """Actuator output friction (N m), opposing the exoskeleton joint's velocity."""
         p = self.params
-        return -p.friction_viscous_nms_rad * v_x - p.friction_coulomb_nm * math.tanh(v_x / 0.05)
+        return _friction_nm(p.friction_viscous_nms_rad, p.friction_coulomb_nm, v_x)
 
     def step(
         self,
@@ -290,24 +310,10 @@ class LegPlant:
         tau_actuator_nm:
             Actuator output torque on the exoskeleton joint (+ = flexion, joint frame).
         """
-        return self.advance(h_s, self.state.q.tolist(), self.state.v.tolist(), hip,
-                            tau_muscle_nm, tau_actuator_nm)
-
-    def advance(
-        self,
-        h_s: float,
-        q_now: list[float] | tuple[float, float, float],
-        v_now: list[float] | tuple[float, float, float],
-        hip: tuple[float, float, float] | None,
-        tau_muscle_nm: float,
-        tau_actuator_nm: float,
-    ) -> float:
-        """:meth:`step` with the current state given as Python floats: ``q_now``, ``v_now``
-        MUST be ``state.q.tolist()``, ``state.v.tolist()`` (a caller that has them passes them
-        instead of converting the arrays again; only the prescribed hip entries are written
-        into the arrays before the forward dynamics). Returns the cuff torque (N m)."""
         c = self._consts
         q, v = self.state.q, self.state.v
+        q_now = q.tolist()
+        v_now = v.tolist()
         q0, q1, q2 = q_now
         v0, v1, v2 = v_now
         if hip is None:
@@ -315,16 +321,10 @@ class LegPlant:
             a_hip = 0.0
         else:
             q0, v0, a_hip = hip
-        k_lim, d_lim, q_lo, q_hi = c.k_lim, c.d_lim, c.q_lo, c.q_hi
-        tau_int = c.k_cuff * (q2 - q1) + c.d_cuff * (v2 - v1)
-        # _limit_torque(q1, v1) and friction_torque(v2) + _limit_torque(q2, v2), inline
-        lim_h = (-k_lim * (q1 - q_hi) - (d_lim * v1) if q1 > q_hi else
-                 -k_lim * (q1 - q_lo) - (d_lim * v1) if q1 < q_lo else 0.0)
-        lim_x = (-k_lim * (q2 - q_hi) - (d_lim * v2) if q2 > q_hi else
-                 -k_lim * (q2 - q_lo) - (d_lim * v2) if q2 < q_lo else 0.0)
-        tau_h = tau_muscle_nm + tau_int + lim_h
-        tau_x = (tau_actuator_nm - tau_int
-                 + (-c.f_visc * v2 - c.f_coul * math.tanh(v2 / 0.05)) + lim_x)
+        tau_int = cuff_torque_nm(c.k_cuff, c.d_cuff, q_now, v_now)
+        tau_h = tau_muscle_nm + tau_int + _limit_nm(c, q1, v1)
+        tau_x = (tau_actuator_nm - tau_int + _friction_nm(c.f_visc, c.f_coul, v2)
+                 + _limit_nm(c, q2, v2))
         q[0] = q0  # the prescribed hip; q[1], q[2], v[1], v[2] hold q1, q2, v1, v2
         v[0] = v0
         t0 = self._tau0

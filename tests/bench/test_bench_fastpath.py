@@ -311,19 +311,22 @@ def test_walker_kinematics_is_the_series_table(phase: float, amp: float, w: floa
        hip=st.one_of(st.none(), st.tuples(st.floats(-0.5, 0.5), st.floats(-3, 3),
                                           st.floats(-30, 30))),
        tau_m=st.floats(-80, 80), tau_a=st.floats(-20, 20))
-def test_plant_advance_is_step(q: list[float], v: list[float],
-                               hip: tuple[float, float, float] | None, tau_m: float,
-                               tau_a: float) -> None:
-    a, b = _plants()
-    for plant in (a, b):
-        plant.state.q[:] = q
-        plant.state.v[:] = v
-    ra = a.step(1e-3, hip=hip, tau_muscle_nm=tau_m, tau_actuator_nm=tau_a)
-    rb = b.advance(1e-3, b.state.q.tolist(), b.state.v.tolist(), hip, tau_m, tau_a)
-    assert ra == rb
-    assert a.state.q.tolist() == b.state.q.tolist() == list(b.last_q)
-    assert a.state.v.tolist() == b.state.v.tolist() == list(b.last_v)
-    assert a.last_hip_torque_nm == b.last_hip_torque_nm
+def test_plant_step_reads_and_leaves_its_state(q: list[float], v: list[float],
+                                               hip: tuple[float, float, float] | None,
+                                               tau_m: float, tau_a: float) -> None:
+    """The step starts from ``state`` as a caller left it and leaves ``last_q``/``last_v``
+    equal to it; it returns the cuff torque of the state it started from (the formula of
+    the module docstring, written out here)."""
+    a, _ = _plants()
+    a.state.q[:] = q
+    a.state.v[:] = v
+    p = a.params
+    want = p.cuff_stiffness_nm_rad * (q[2] - q[1]) + p.cuff_damping_nms_rad * (v[2] - v[1])
+    assert a.interaction_torque() == want
+    assert a.step(1e-3, hip=hip, tau_muscle_nm=tau_m, tau_actuator_nm=tau_a) == want
+    assert a.state.q.tolist() == list(a.last_q)
+    assert a.state.v.tolist() == list(a.last_v)
+    assert a.interaction_torque(a.last_q, a.last_v) == a.interaction_torque()
 
 
 _PLANTS: list[LegPlant] = []
