@@ -3,7 +3,7 @@
     python3 benchmarks/acceptance.py [--scenarios nominal,bus-silence,...] [--duration S]
                                      [--bus virtual,lockstep]
 
-For each scenario and each in-process transport it runs ``sim_bench.cli_bench.run_bench`` (the
+For each scenario and each in-process transport it runs ``sim_bench.orchestrate.run_bench`` (the
 same code as ``exo-codmp bench SCENARIO [--bus lockstep] --json``) and prints a table of the
 headline figures and every expectation check, one row per (scenario, transport), the
 transport in the ``bus`` column:
@@ -31,7 +31,8 @@ import time
 from _host import StealMeter
 
 from sim_bench import list_scenarios, load_scenario
-from sim_bench.cli_bench import _jsonable, run_bench
+from sim_bench.cli_bench import _jsonable
+from sim_bench.orchestrate import run_bench
 
 ISSUE_ORDER = ("nominal", "frame-loss-10", "bus-silence", "actuator-reboot", "sensor-spike",
                "sensor-nan", "cadence-change", "sensor-stuck")
@@ -40,7 +41,8 @@ ISSUE_ORDER = ("nominal", "frame-loss-10", "bus-silence", "actuator-reboot", "se
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenarios", default=",".join(ISSUE_ORDER),
-                   help="comma-separated scenario names (default: those issue 7 names and issue 13's sensor-stuck)")
+                   help="comma-separated scenario names (default: those issue 7 names and "
+                   "issue 13's sensor-stuck)")
     p.add_argument("--duration", type=float, default=None, help="override every duration")
     p.add_argument("--bus", default="virtual,lockstep",
                    help="comma-separated in-process transports (default: virtual,lockstep)")

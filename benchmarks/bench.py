@@ -38,7 +38,7 @@ Commands = list[list[can.Message]]  # per tick, the frames the host sends before
 
 def record_controller_commands(ticks: int) -> Commands:
     """The frames the controller sends per tick in a nominal lockstep run of ``ticks`` ms."""
-    from sim_bench.cli_bench import run_bench
+    from sim_bench.orchestrate import run_bench
 
     sc = load_scenario("nominal").with_changes(duration_s=ticks * 1e-3)
     channel = "benchmark-record"

@@ -65,7 +65,7 @@ def gait(t: float) -> tuple[float, float, float, float, float, float]:
 
 
 def exo_model() -> LegModel:
-    """The bench's exo-only model (sim_bench.cli_bench.bench_runtime_config, PlantParams)."""
+    """The bench's exo-only model (sim_bench.bench_config.bench_runtime_config, PlantParams)."""
     with tempfile.TemporaryDirectory(prefix="exo_codmp_bench_") as tmp:
         path = Path(tmp) / "exo_only.urdf"
         path.write_text(exo_only_urdf(thigh_length_m=winter_segments(1.75, 75.0).thigh.length_m,

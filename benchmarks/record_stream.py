@@ -72,7 +72,7 @@ def loop_segment(work: Any, seconds: float, stream_on: bool, tmp: Path, k: int
 
 def bench_segment(seconds: float, record: bool, tmp: Path, k: int) -> dict[str, Any]:
     from sim_bench import load_scenario
-    from sim_bench.cli_bench import run_bench
+    from sim_bench.orchestrate import run_bench
 
     sc = load_scenario("nominal").with_changes(duration_s=seconds)
     with StealMeter() as steal:

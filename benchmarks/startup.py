@@ -53,7 +53,7 @@ def _spin() -> None:  # pragma: no cover - a load worker
 
 
 def _config(tmp: Path) -> Path:
-    from sim_bench.cli_bench import default_model_path
+    from sim_bench.bench_config import default_model_path
 
     p = tmp / "exo.toml"
     p.write_text(f"""

@@ -2,7 +2,7 @@
 
     python3 benchmarks/tick_breakdown.py [--scenario nominal] [--duration 20] [--bus lockstep]
 
-Runs ``sim_bench.cli_bench.run_bench`` (the code behind ``exo-codmp bench --json``) with
+Runs ``sim_bench.orchestrate.run_bench`` (the code behind ``exo-codmp bench --json``) with
 ``perf_counter`` wrapped around the three things a lockstep period does: the controller tick
 (``ExoController.tick``), the bench step (``Bench.step``) and the bench CLI's truth sampling.
 Together they are nearly all of the loop's wall time per period (the realtime factor is 1 ms
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-import sim_bench.cli_bench as cli_bench
+import sim_bench.orchestrate as orchestrate
 from exo_codmp.build_info import compiled_core
 from exo_codmp.runtime.controller import ExoController
 from sim_bench import Bench, load_scenario
@@ -58,10 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     parts: dict[str, list[float]] = {"controller_tick": [], "bench_step": [], "truth_sample": []}
     undo = [_timed(ExoController, "tick", parts["controller_tick"]),
             _timed(Bench, "step", parts["bench_step"]),
-            _timed(cli_bench._TruthLog, "sample", parts["truth_sample"])]
+            _timed(orchestrate.TruthLog, "sample", parts["truth_sample"])]
     try:
         sc = load_scenario(args.scenario).with_changes(duration_s=args.duration)
-        s = cli_bench.run_bench(sc, twin=False, bus=args.bus).summary
+        s = orchestrate.run_bench(sc, twin=False, bus=args.bus).summary
     finally:
         for u in undo:
             u()

@@ -61,7 +61,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         role = "P2"
         tied_leg = "L"
     """))
-    from sim_bench.cli_bench import default_model_path
+    from sim_bench.bench_config import default_model_path
 
     exo = root / "exo.toml"
     exo.write_text(textwrap.dedent(f"""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import can
@@ -204,7 +205,7 @@ def test_sensor_stuck_with_a_running_counter(channel: str, host_bus: can.BusABC,
     assert len(stuck) == 100 and len(set(_torques(stuck))) == 1
     counters = [codec.parse_sensor_frame(INTERACTION, m.arbitration_id, bytes(m.data)).counter
                 for m in stuck]
-    assert all((b - a) % 256 == 1 for a, b in zip(counters, counters[1:], strict=False))
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(counters))
     with pytest.raises(InputError):
         FaultSpec("sensor_stuck", 0.2, 0.3, {"sensor": "interaction", "counter": "slow"})
 

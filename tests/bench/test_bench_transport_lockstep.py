@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from exo_codmp.hw import list_profiles, load_sensor_profile
 from sim_bench import load_scenario
-from sim_bench.cli_bench import run_bench
+from sim_bench.orchestrate import run_bench
 from sim_bench.sensors import SensorEmulator
 from sim_bench.transports import (
     INTERFACES,
@@ -250,23 +250,35 @@ def test_lockstep_copy_equals_the_constructor_copy(lchannel: str, remote: bool) 
 
 
 def test_truth_log_columns_and_capacity() -> None:
-    """The bench CLI's truth log: float64 columns in ``names`` order, the capacity kept."""
-    from sim_bench.cli_bench import _TruthLog
+    """The bench run's truth log: float64 columns of the named BenchTruth fields in ``names``
+    order, the capacity kept."""
+    from sim_bench.bench import BenchTruth
+    from sim_bench.orchestrate import TruthLog
 
     class _Fake:
         k = 0
 
-        def truth_core(self) -> tuple[float, float, float, float, float, int, float]:
+        def truth(self) -> BenchTruth:
             self.k += 1
-            return (self.k * 1e-3, 0.1 * self.k, -0.2, 1.0 / 3.0, -5.5, self.k // 2, 7.0)
+            k = self.k
+            return BenchTruth(
+                t_s=k * 1e-3, hip_rad=9.0, knee_human_rad=-0.2, knee_exo_rad=0.1 * k,
+                knee_human_rad_s=9.0, knee_exo_rad_s=9.0, interaction_nm=1.0 / 3.0,
+                actuator_torque_nm=-5.5, muscle_torque_nm=9.0, walker_knee_ref_rad=7.0,
+                walker_phase_rad=9.0, walker_cadence_hz=9.0, walker_amplitude_rad=9.0,
+                gait_cycles=k // 2, stance=True, motor_mode=True, actuator_temperature_c=9.0,
+                hip_rate_rad_s=9.0, heel_force_n=9.0, toe_force_n=9.0, heel_contact=True,
+                toe_contact=False)
 
-    log = _TruthLog(3)
+    log = TruthLog(3)
     assert all(v.shape == (0,) and v.dtype == np.float64 for v in log.arrays().values())
     fake = _Fake()
     for _ in range(5):
         log.sample(fake)
     arr = log.arrays()
-    assert log.n == 3 and list(arr) == list(_TruthLog.names)
+    assert log.n == 3 and list(arr) == list(TruthLog.names)
     assert arr["t_s"].tolist() == [1e-3, 2e-3, 3e-3]
+    assert arr["knee_exo_rad"].tolist() == [0.1, 0.2, 0.1 * 3]
     assert arr["gait_cycles"].dtype == np.float64 and arr["gait_cycles"].tolist() == [0, 1, 1]
     assert arr["interaction_nm"].tolist() == [1.0 / 3.0] * 3
+    assert arr["walker_knee_ref_rad"].tolist() == [7.0] * 3

@@ -43,7 +43,7 @@ def knee_plant_step(model: LegModel, data: object, q: np.ndarray, qd: np.ndarray
 #: thigh length from Winter's table for a 1.75 m adult. M_knee = 0.0439 kg·m².
 EXO_LINK = {"link_mass_kg": 1.2, "link_com_m": 0.15, "link_inertia_kgm2": 0.012,
             "armature_kgm2": 6.0e-5 * 81.0}
-#: The runtime's tracking gains on that model (sim_bench.cli_bench.BENCH_GAINS), 1/s², 1/s.
+#: The runtime's tracking gains on that model (sim_bench.bench_config.BENCH_GAINS), 1/s², 1/s.
 EXO_KP, EXO_KD = (3000.0,), (110.0,)
 
 

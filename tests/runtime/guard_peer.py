@@ -64,7 +64,7 @@ def reply_torque(data: bytes) -> float:
 
 def write_config(workdir: Path, *, guard: bool, firmware_timeout_s: float,
                  realtime: bool, missed: float = MISSED) -> Path:
-    from sim_bench.cli_bench import bench_runtime_config, default_model_path
+    from sim_bench.bench_config import bench_runtime_config, default_model_path
     from sim_bench.scenario import load_scenario
 
     sc = load_scenario("nominal")

@@ -15,8 +15,10 @@ from exo_codmp.errors import InputError
 from exo_codmp.runtime.codmp_reference import CoDMPReference
 from exo_codmp.runtime.reference import Measurements
 from sim_bench import load_scenario
-from sim_bench.cli_bench import _cadence_recovery, default_model_path, run_bench
+from sim_bench.bench_config import default_model_path
+from sim_bench.orchestrate import run_bench
 from sim_bench.scenario import EventSpec, Scenario
+from sim_bench.scoring import cadence_recovery
 
 DEFAULT_MODEL = default_model_path()
 
@@ -93,7 +95,7 @@ def test_the_cycle_in_which_the_cadence_changes_is_a_post_change_cycle() -> None
     # pre-change level (which would then be inflated)
     per = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 5.0, 3.0, 1.1, 1.0]
     starts = [24.0, 25.0, 26.0, 27.0, 28.0, 29.0, 29.99, 31.0, 32.0, 33.0]
-    r = _cadence_recovery(_sc(30.0), per, starts)
+    r = cadence_recovery(_sc(30.0), per, starts)
     assert r["interaction_pre_change_rms_nm"] == pytest.approx(1.0)
     assert r["interaction_recovery_cycles"] == 3  # 5.0, 3.0, then 1.1 <= 1.2
 
@@ -101,11 +103,11 @@ def test_the_cycle_in_which_the_cadence_changes_is_a_post_change_cycle() -> None
 def test_recovery_means_back_within_the_ratio_and_staying_there() -> None:
     per = [1.0] * 5 + [3.0, 1.1, 2.0, 1.15, 1.0, 1.0]
     starts = [24.0, 25.0, 26.0, 27.0, 28.0, 30.0, 31.0, 32.0, 33.0, 34.0, 35.0]
-    r = _cadence_recovery(_sc(30.0), per, starts)
+    r = cadence_recovery(_sc(30.0), per, starts)
     assert r["interaction_recovery_cycles"] == 4  # the dip at cycle 2 does not count
-    assert _cadence_recovery(_sc(30.0, ratio=2.5), per, starts)[
+    assert cadence_recovery(_sc(30.0, ratio=2.5), per, starts)[
         "interaction_recovery_cycles"] == 2  # the scenario's ratio is used
-    never = _cadence_recovery(_sc(30.0), [1.0] * 5 + [3.0, 1.0, 1.3], starts[:8])
+    never = cadence_recovery(_sc(30.0), [1.0] * 5 + [3.0, 1.0, 1.3], starts[:8])
     assert never["interaction_recovery_cycles"] is None
 
 

@@ -17,8 +17,8 @@ from exo_codmp.cli import main
 from exo_codmp.hw import load_actuator_profile
 from exo_codmp.hw.codec import MotorCommand, parse_command
 from sim_bench import load_scenario
-from sim_bench.cli_bench import run_bench
 from sim_bench.faults import FaultSpec
+from sim_bench.orchestrate import run_bench
 
 pytestmark = pytest.mark.slow
 

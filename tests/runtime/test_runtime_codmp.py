@@ -12,7 +12,7 @@ from exo_codmp.dmp.ilc import bin_interp, phase_bin
 from exo_codmp.errors import InputError
 from exo_codmp.runtime.codmp_reference import CoDMPReference
 from exo_codmp.runtime.reference import Measurements, ReferenceGenerator, load_reference_generator
-from sim_bench.cli_bench import default_model_path
+from sim_bench.bench_config import default_model_path
 from sim_bench.walker import hip_shape
 
 DEFAULT_MODEL = default_model_path()
@@ -99,9 +99,9 @@ def test_a_missing_model_is_an_input_error(tmp_path) -> None:  # type: ignore[no
 
 
 def test_the_bundled_model_loads() -> None:
-    # if the model format changed: python3 -m sim_bench.cli_bench --make-default-model
+    # if the model format changed: python3 -m sim_bench.bench_config --make-default-model
     from exo_codmp.evaluation import load_model
-    from sim_bench.cli_bench import DEFAULT_MODEL as BUNDLED
+    from sim_bench.bench_config import DEFAULT_MODEL as BUNDLED
 
     assert load_model(BUNDLED).pairs
 

@@ -18,7 +18,7 @@ from exo_codmp.cli import main
 from exo_codmp.cli.exit_codes import ExitCode, session_exit
 from exo_codmp.runtime.clock import MonotonicClock
 from sim_bench import Bench, load_scenario
-from sim_bench.cli_bench import default_model_path
+from sim_bench.bench_config import default_model_path
 from sim_bench.faults import FaultSpec
 
 

@@ -32,7 +32,7 @@ from exo_codmp.runtime.guard import (
     CommandWatch,
     firmware_timeout_warning,
 )
-from sim_bench.cli_bench import default_model_path
+from sim_bench.bench_config import default_model_path
 from sim_bench.firmware import ActuatorEmulator, FirmwareParams
 
 PROF = load_actuator_profile("ak80-9_mit_v2")

@@ -400,7 +400,7 @@ def test_loop_bad_idle_guard_refused() -> None:
 
 
 def test_miss_breakdown_splits_the_total_without_redefining_it() -> None:
-    from sim_bench.cli_bench import STALL_SHADOW_TICKS, miss_breakdown
+    from sim_bench.scoring import STALL_SHADOW_TICKS, miss_breakdown
 
     period = 1e-3
     stats = TickStats(period, 1000)

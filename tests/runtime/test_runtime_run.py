@@ -13,7 +13,7 @@ from exo_codmp.errors import InputError
 from exo_codmp.runtime.clock import MonotonicClock
 from exo_codmp.runtime.config import RuntimeConfig, load_runtime_config
 from sim_bench import Bench, load_scenario
-from sim_bench.cli_bench import default_model_path
+from sim_bench.bench_config import default_model_path
 
 
 def test_the_documented_config_loads(repo_root: Path) -> None:

@@ -15,8 +15,9 @@ import pytest
 
 from exo_codmp.cli.exit_codes import ExitCode
 from sim_bench import load_scenario
-from sim_bench.cli_bench import bench_exit, run_bench
 from sim_bench.faults import FaultSpec
+from sim_bench.orchestrate import run_bench
+from sim_bench.scoring import bench_exit
 
 DEVICES = ("actuator", "interaction", "imu", "foot")
 DT = 1e-3

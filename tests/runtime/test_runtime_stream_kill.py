@@ -24,7 +24,7 @@ import pytest
 
 from exo_codmp.cli import main
 from exo_codmp.dataset import load_dataset, write_dataset
-from sim_bench.cli_bench import default_model_path
+from sim_bench.bench_config import default_model_path
 from sim_bench.netns import netns_available, netns_command
 from sim_bench.synth import SynthConfig, write_synth
 
