@@ -18,7 +18,7 @@ from exo_codmp.hw.profiles import ActuatorProfile, load_actuator_profile, load_s
 from exo_codmp.runtime.clock import Clock
 from sim_bench.faults import FaultLink, FaultSpec
 from sim_bench.firmware import ActuatorEmulator
-from sim_bench.plant import G, LegPlant
+from sim_bench.plant import G, LegPlant, cuff_torque_nm
 from sim_bench.scenario import Scenario, load_scenario
 from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator
 from sim_bench.transports import LockstepBus, open_bench_bus
@@ -150,6 +150,8 @@ class Bench:
             tuple(f for f in sc.faults if f.kind.startswith("sensor_")
                   and f.params["sensor"] == emu.role)) for emu in self.sensors]
         self._truth: BenchTruth | None = None  # truth() at t_s, until the state changes
+        self._cuff_k = plant_params.cuff_stiffness_nm_rad
+        self._cuff_d = plant_params.cuff_damping_nms_rad
         # _apply_windows: the windows' edges; nothing changes between two of them
         edges = {t for f in sc.faults if f.kind in ("actuator_reboot", "actuator_error")
                  for t in (f.start_s, f.end_s)}
@@ -223,21 +225,19 @@ class Bench:
         frac = (ws.phase_rad % (2 * math.pi)) / (2 * math.pi)
         heel, toe, foot_stance, load = walker.foot_truth()
         heel_share = 0.5 if heel and toe else 1.0 if heel else 0.0  # the load split
+        act = self.actuator
+        # positional, in field order (keywords cost 2 µs more per tick)
         truth = BenchTruth(
-            t_s=self.t_s, hip_rad=q0, knee_human_rad=q1, knee_exo_rad=q2,
-            knee_human_rad_s=v1, knee_exo_rad_s=v2,
-            interaction_nm=plant.interaction_torque(plant.last_q, plant.last_v),
-            actuator_torque_nm=self._tau_act, muscle_torque_nm=self._tau_muscle,
-            walker_knee_ref_rad=walker.knee_reference()[0],
-            walker_phase_rad=ws.phase_rad,
-            walker_cadence_hz=ws.omega_rad_s / (2 * math.pi),
-            walker_amplitude_rad=ws.amplitude_rad, gait_cycles=ws.cycles,
-            stance=ws.standing or frac < walker.params.toe_off,
-            motor_mode=self.actuator.motor_mode,
-            actuator_temperature_c=self.actuator.temperature_c,
-            hip_rate_rad_s=v0, heel_force_n=load * heel_share,
-            toe_force_n=load * (1.0 - heel_share) if foot_stance else 0.0,
-            heel_contact=heel, toe_contact=toe)
+            self.t_s, q0, q1, q2, v1, v2,  # t_s, hip, knee_human, knee_exo and their rates
+            cuff_torque_nm(self._cuff_k, self._cuff_d, plant.last_q, plant.last_v),
+            self._tau_act, self._tau_muscle,  # actuator_torque_nm, muscle_torque_nm
+            walker.knee_reference()[0], ws.phase_rad,  # walker_knee_ref_rad, walker_phase_rad
+            ws.omega_rad_s / (2 * math.pi), ws.amplitude_rad,  # cadence_hz, amplitude_rad
+            ws.cycles, ws.standing or frac < walker.params.toe_off,  # gait_cycles, stance
+            act.motor_mode, act.temperature_c,
+            v0, load * heel_share,  # hip_rate_rad_s, heel_force_n
+            load * (1.0 - heel_share) if foot_stance else 0.0,  # toe_force_n
+            heel, toe)  # heel_contact, toe_contact
         self._truth = truth
         return truth
 
@@ -358,15 +358,14 @@ class Bench:
         truth: BenchTruth | None = None
         out: list[can.Message] = []
         for plan in self._sensor_plan:
-            emu = plan.emulator
+            emu, fields, heel_mask, toe_mask, faults = plan
             if not t_s + 1e-12 >= emu.next_due_s:  # emu.due(t_s)
                 continue
             if truth is None:
                 truth = self.truth()
-            values = [truth[i] for i in plan.truth_fields]
-            status = ((plan.heel_mask if truth.heel_contact else 0)
-                      | (plan.toe_mask if truth.toe_contact else 0))
-            faults = plan.faults
+            values = [truth[i] for i in fields]
+            status = ((heel_mask if truth.heel_contact else 0)
+                      | (toe_mask if truth.toe_contact else 0))
             if faults and any(f.start_s <= t_s < f.end_s for f in faults):
                 msg = self._faulty_frame(plan, values, status, t_s)
             else:
@@ -458,7 +457,7 @@ class Bench:
             ff = plant.knee_feedforward(hip, knee) if feedforward else 0.0
             tau_m = walker.muscle_torque(q[1], v[1], ff, knee)
             t_end = ts + h
-            tau_int = plant.step(h, hip=hip, tau_muscle_nm=tau_m, tau_actuator_nm=tau_act)
+            tau_int = plant.step(h, hip, tau_m, tau_act)
             walker.advance(h, t_end, tau_int, kin)
             self._tau_act, self._tau_muscle = tau_act, tau_m
             self.t_s = t_end

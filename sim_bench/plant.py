@@ -291,7 +291,6 @@ class LegPlant:
     def step(
         self,
         h_s: float,
-        *,
         hip: tuple[float, float, float] | None,
         tau_muscle_nm: float,
         tau_actuator_nm: float,
