@@ -287,7 +287,7 @@ def run_bench(
     if twin and not realtime and any(f.kind == "sensor_spike" for f in scenario.faults):
         clean = scenario.with_changes(faults=tuple(f for f in scenario.faults
                                                    if f.kind != "sensor_spike"))
-        other = run_bench(clean, model_path=model, twin=False, bus=bus)
+        other = run_bench(clean, model_path=model, twin=False, bus=bus, progress=progress)
         summary["reference_shift_deg"] = reference_shift(scenario, arrays, other.arrays)
     summary["checks"] = checks(scenario, summary, as_fast_as_possible=(
         bus == "lockstep" and not realtime))

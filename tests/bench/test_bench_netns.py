@@ -66,3 +66,30 @@ def test_whole_bench_across_processes() -> None:
     assert out["replies"] >= 200, out
     assert out["interaction_id"] in out["sensor_ids"], out
     assert out["last_torque_nm"] == pytest.approx(2.0, abs=0.1)
+
+
+@pytest.mark.netns
+@pytest.mark.slow
+def test_bench_over_udp_multicast_prints_the_same_summary_checks_and_progress() -> None:
+    """``exo-codmp bench --bus udp_multicast`` (two processes, real time) prints the summary
+    header, one verdict line per expectation as every bus does, not-judged where a 3 s run
+    cannot compute a metric, and a progress line per second on stderr (never on stdout)."""
+    ok, why = netns_available()
+    if not ok:
+        pytest.skip(f"private network namespaces unavailable here: {why}")
+    proc = subprocess.run([sys.executable, "-m", "exo_codmp", "bench", "nominal", "--bus",
+                           "udp_multicast", "--duration", "3"], capture_output=True, text=True,
+                          timeout=180, check=False)
+    assert proc.returncode in (0, 5), proc.stderr[-2000:]  # 5: a loaded machine missed a check
+    out = proc.stdout.splitlines()
+    assert out[0] == "bench nominal over udp_multicast"
+    verdicts = {ln.split("]")[1].split(":")[0].strip(): ln.split("]")[0].strip(" [")
+                for ln in out if ln.lstrip().startswith("[")}
+    assert set(verdicts) == {"tracking_rmse_deg_max", "interaction_rms_last5_over_first5_max",
+                             "torque_limit_violations_max", "realtime_factor_min"}
+    assert verdicts["interaction_rms_last5_over_first5_max"] == "----"  # 3 s: < 10 cycles
+    assert verdicts["realtime_factor_min"] == "----"  # judged on lockstep only
+    progress = [ln for ln in proc.stderr.splitlines()
+                if ln.startswith("bench nominal over udp_multicast (two processes): ")]
+    assert progress, proc.stderr[-2000:]
+    assert not any(ln.startswith("bench nominal over udp_multicast (") for ln in out)
