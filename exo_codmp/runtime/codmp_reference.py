@@ -21,10 +21,10 @@ reference yields towards extension, and the ILC learns, per phase bin, the offse
 that push in the next cycles: the interaction torque falls from cycle to cycle.
 
 Gait phase: the heel force of the foot sensor feeds the signals layer's streaming
-heel-strike detector (:class:`StrideMeanClock`, a :class:`~exo_codmp.runtime.reference.GaitClock`
+heel-strike detector (:class:`StrideMeanClock`, a :class:`~exo_codmp.signals.gait_phase.GaitClock`
 whose stride estimate is the MEAN OF THE LAST ``stride_window`` STRIDES, default 2). Between
 heel strikes the phase comes from the thigh IMU
-(:class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`: the thigh angle against its
+(:class:`~exo_codmp.signals.gait_phase.ThighPhaseEstimator`: the thigh angle against its
 integral, with a map to the gait phase learned at every heel strike), which follows a cadence
 change within the stride instead of one stride or more later; the DMP period follows its phase
 rate (tau = 1 / omega, Eq. 6) and the DMP phase is locked to it (gain ``thigh_phase_gain``).
@@ -55,55 +55,19 @@ import numpy as np
 from exo_codmp.errors import InputError
 from exo_codmp.runtime.reference import (
     INVALID_REFERENCE,
-    TWO_PI,
-    GaitClock,
     Measurements,
     Reference,
-    ThighPhaseEstimator,
     make_reference,
 )
+from exo_codmp.signals.gait_phase import (
+    TWO_PI,
+    StrideMeanClock,
+    ThighPhaseEstimator,
+    phase_difference,
+)
+from exo_codmp.units import RAD_PER_DEG
 
 __all__ = ["CoDMPReference", "StrideMeanClock", "codmp_factory"]
-
-_DEG = math.pi / 180.0
-
-
-def _wrap_pi(x: float) -> float:
-    return (x + math.pi) % TWO_PI - math.pi
-
-
-class StrideMeanClock(GaitClock):
-    """Gait phase from heel strikes with the stride period = mean of the last ``window`` strides.
-
-    Same detector, clipping and phase as :class:`~exo_codmp.runtime.reference.GaitClock`
-    (phase 0 at a strike, ``2 pi (t - t_strike) / T``, saturating below 2 pi); only the stride
-    estimate differs: an equal-weight mean of the last ``window`` strides (s), fewer until that
-    many have been seen. A mean of n strides lags a steady cadence ramp by (n - 1) / 2 strides;
-    n = 2 also cancels a stride-to-stride alternation exactly.
-
-    Parameters
-    ----------
-    period_s:
-        The stride period assumed before two strikes have been seen (s).
-    window:
-        Strides averaged (>= 1).
-    """
-
-    def __init__(self, period_s: float, *, window: int = 2, **kwargs: Any) -> None:
-        self.window = int(window)
-        self._strides: list[float] = []
-        super().__init__(period_s, **kwargs)
-
-    def reset(self, t_s: float) -> None:
-        super().reset(t_s)
-        self._strides = []
-
-    def _on_stride(self, stride_s: float) -> None:
-        st = self._strides
-        st.append(stride_s)
-        if len(st) > self.window:
-            del st[0]
-        self.period_s = sum(st) / len(st)
 
 
 def _bad(key: str, message: str) -> InputError:
@@ -209,7 +173,7 @@ class CoDMPReference:
         Bound on the learned feedforward ``|F_c|`` (coupling units, N; None: the model's).
     thigh_phase:
         Estimate the phase within the stride from the thigh IMU
-        (:class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`) when it is learned and
+        (:class:`~exo_codmp.signals.gait_phase.ThighPhaseEstimator`) when it is learned and
         agrees with the heel-strike phase; else (no IMU, NaN, standing, disagreement) the
         heel-strike phase is used, as with False.
     thigh_phase_gain:
@@ -219,7 +183,7 @@ class CoDMPReference:
         phase for which the thigh phase is used (default 0.25: a +20 % cadence step leaves
         the heel-strike phase 1/6 of a cycle behind by the end of the first faster stride).
     thigh_options:
-        Keyword options of :class:`~exo_codmp.runtime.reference.ThighPhaseEstimator`.
+        Keyword options of :class:`~exo_codmp.signals.gait_phase.ThighPhaseEstimator`.
     forcing_table:
         Points of the DMP's forcing table (:meth:`PeriodicDMP.use_forcing_table`; None: the
         exact per-step kernel sum; ``"auto"``, the default: 4096, or None with
@@ -413,7 +377,7 @@ class CoDMPReference:
     def reset(self, t_s: float, measurements: Measurements) -> None:
         """Start at ``t_s``: the DMP from the measured knee (at rest), phase 0, ILC kept."""
         self._reset_state(t_s)
-        y0 = measurements.knee_rad / _DEG if math.isfinite(measurements.knee_rad) else None
+        y0 = measurements.knee_rad / RAD_PER_DEG if math.isfinite(measurements.knee_rad) else None
         self.dmp.reset(y0=y0, z0=0.0, phase=0.0)
         self._set_period(self.gait.period_s)
 
@@ -450,7 +414,7 @@ class CoDMPReference:
         table's update and learned by the channel's coefficient (same Q, L, weight)."""
         ilc = self.ilc
         e = ilc.cycle_error()
-        st = self.gait._strides
+        st = self.gait.strides
         if e is None or not st:
             return
         v = (self.model_period_s / st[-1]) ** self.ilc_cadence_power * np.array(self._shape)
@@ -465,7 +429,7 @@ class CoDMPReference:
         """Weight of the cycle just ended in the ILC update: 1 at a steady cadence, less when
         its stride differs from the one before by more than ``ilc_transient_change``."""
         rel0 = self.ilc_transient_change
-        st = self.gait._strides
+        st = self.gait.strides
         if rel0 is None or len(st) < 2:
             return 1.0
         r = (st[-1] / st[-2] - 1.0) / rel0
@@ -520,12 +484,7 @@ class CoDMPReference:
         if thigh is not None:
             hph = thigh.update(t_s, dt_s, measurements.hip_rad)
             if hph == hph:
-                dev = hph - gphase
-                if dev > math.pi:
-                    dev -= TWO_PI
-                elif dev < -math.pi:
-                    dev += TWO_PI
-                on = abs(dev) <= self._max_dev_rad
+                on = abs(phase_difference(hph - gphase)) <= self._max_dev_rad
         if on:
             target = hph
             gain = self.thigh_phase_gain
@@ -558,11 +517,7 @@ class CoDMPReference:
         y = dmp.step(dt_s, C, C_dot, self.c1, self.c2)
         # phase lock of the DMP to the gait phase (first order, gain 1/s)
         if gain > 0.0:
-            err = target - dmp.phase
-            if err > math.pi:
-                err -= TWO_PI
-            elif err < -math.pi:
-                err += TWO_PI
+            err = phase_difference(target - dmp.phase)
             k = gain * dt_s
             corr = (k if k < 1.0 else 1.0) * err
             back = -dt_s / dmp.tau  # the step's own advance: the lock may stop, never reverse
@@ -580,7 +535,8 @@ class CoDMPReference:
             self._regress(dt_s, measurements)
         if not (y + yd + ydd) - (y + yd + ydd) == 0.0:  # not finite
             return INVALID_REFERENCE
-        return make_reference(y * _DEG, yd * _DEG, ydd * _DEG, dmp.phase, True, strike)
+        return make_reference(y * RAD_PER_DEG, yd * RAD_PER_DEG, ydd * RAD_PER_DEG, dmp.phase,
+                              True, strike)
 
     def _regress(self, dt_s: float, m: Measurements) -> None:
         """Eqs. 7-10 on the wearer's knee estimate (deg), finite differences for y', y''."""
@@ -589,7 +545,7 @@ class CoDMPReference:
         if not (math.isfinite(q) and math.isfinite(tau_i)):
             self._reg_prev = None
             return
-        y = (q - self.interaction_sign * tau_i / self.cuff_stiffness) / _DEG
+        y = (q - self.interaction_sign * tau_i / self.cuff_stiffness) / RAD_PER_DEG
         prev = self._reg_prev
         if prev is None:
             self._reg_prev = (y, math.nan)

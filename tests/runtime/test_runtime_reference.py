@@ -1,4 +1,4 @@
-"""The plug-in API: the protocol, the loader, the Fourier generator and the gait clock."""
+"""The plug-in API (protocol, loader), the Fourier generator and the gait-phase estimators."""
 
 from __future__ import annotations
 
@@ -10,16 +10,15 @@ import numpy as np
 import pytest
 
 from exo_codmp.errors import InputError
+from exo_codmp.runtime.fourier_reference import FourierReference
 from exo_codmp.runtime.reference import (
     ENTRY_POINT_GROUP,
-    FourierReference,
-    GaitClock,
     Measurements,
     ReferenceGenerator,
-    ThighPhaseEstimator,
     available_reference_generators,
     load_reference_generator,
 )
+from exo_codmp.signals.gait_phase import GaitClock, ThighPhaseEstimator
 from sim_bench.walker import hip_shape
 
 TWO_PI = 2.0 * math.pi

@@ -1,0 +1,435 @@
+"""Gait phase from what an exoskeleton measures: heel strikes and the thigh angle.
+
+Streaming estimators, one sample at a time, plain floats, no allocation per sample; no clock,
+no I/O, no CAN. :class:`GaitClock` gives the phase from heel strikes (0 at a strike, the stride
+estimated from the last strides; :class:`StrideMeanClock` averages the last few), and
+:class:`ThighPhaseEstimator` the phase within the stride from the thigh angle (a phase
+portrait whose map to the gait phase is learned at every heel strike). The Co-DMP reference
+(``exo_codmp.runtime.codmp_reference``) combines the two; ``docs/runtime.md`` ("Phase
+estimation and cadence changes") has the measurements.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from exo_codmp.errors import InputError
+from exo_codmp.signals.heelstrike import HeelStrikeDetector
+
+__all__ = [
+    "TWO_PI",
+    "GaitClock",
+    "StrideMeanClock",
+    "ThighPhaseEstimator",
+    "phase_difference",
+    "wrap_pi",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_pi(x: float) -> float:
+    """``x`` (rad, any finite value) wrapped to [-pi, pi)."""
+    return (x + math.pi) % TWO_PI - math.pi
+
+
+def phase_difference(d: float) -> float:
+    """A difference of two phases in [0, 2 pi) (so ``|d| < 2 pi``) brought into [-pi, pi].
+
+    One conditional step of 2 pi: exact (``d`` itself when it is already in range), which
+    :func:`wrap_pi`'s ``(d + pi) % 2 pi - pi`` is not; the per-tick phase comparisons use it.
+    """
+    if d > math.pi:
+        return d - TWO_PI
+    if d < -math.pi:
+        return d + TWO_PI
+    return d
+
+
+class GaitClock:
+    """Gait phase from heel strikes: 0 at a strike, advancing at 2 pi / (estimated stride).
+
+    Uses the signals layer's streaming :class:`~exo_codmp.signals.HeelStrikeDetector` on the
+    heel force. The stride estimate is an exponential average of the last strides (weight
+    ``alpha``), each clipped to [``min_stride_s``, ``max_stride_s``]; between strikes the phase
+    saturates just below 2 pi if the next strike is late (the gait stopped).
+
+    Parameters
+    ----------
+    period_s:
+        The stride period assumed before two strikes have been seen (s).
+    """
+
+    def __init__(
+        self,
+        period_s: float,
+        *,
+        alpha: float = 0.5,
+        min_stride_s: float = 0.4,
+        max_stride_s: float = 3.0,
+        detector: Any = None,
+    ) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise InputError(f"period_s must be > 0, got {period_s!r}", key="period_s")
+        self.period0_s = float(period_s)
+        self.alpha = float(alpha)
+        self.min_stride_s = float(min_stride_s)
+        self.max_stride_s = float(max_stride_s)
+        self.detector = HeelStrikeDetector() if detector is None else detector
+        self.reset(0.0)
+
+    def reset(self, t_s: float) -> None:
+        self.detector.reset()
+        self.period_s = self.period0_s
+        self.last_strike_s = math.nan
+        self.strikes = 0
+        self._t0 = float(t_s)
+
+    def update(self, t_s: float, heel_force_n: float) -> tuple[float, bool]:
+        """Feed one heel-force sample; return ``(phase_rad, heel_strike_confirmed)``."""
+        strike = False
+        hs = self.detector.update(t_s, heel_force_n) if math.isfinite(heel_force_n) else None
+        if hs is not None:
+            if math.isfinite(self.last_strike_s):
+                stride = min(max(hs - self.last_strike_s, self.min_stride_s), self.max_stride_s)
+                self._on_stride(stride)
+            self.last_strike_s = float(hs)
+            self.strikes += 1
+            strike = True
+        ref_t = self.last_strike_s if math.isfinite(self.last_strike_s) else self._t0
+        phase = TWO_PI * (t_s - ref_t) / self.period_s
+        if phase >= TWO_PI:
+            phase = math.nextafter(TWO_PI, 0.0)
+        return max(0.0, phase), strike
+
+    def _on_stride(self, stride_s: float) -> None:
+        """Update the stride estimate with one measured (clipped) stride (s)."""
+        self.period_s += self.alpha * (stride_s - self.period_s)
+
+
+class StrideMeanClock(GaitClock):
+    """A :class:`GaitClock` whose stride period is the mean of the last ``window`` strides.
+
+    Same detector, clipping and phase; an equal-weight mean of the last ``window`` strides (s),
+    fewer until that many have been seen. A mean of n strides lags a steady cadence ramp by
+    (n - 1) / 2 strides; n = 2 also cancels a stride-to-stride alternation exactly.
+    """
+
+    def __init__(self, period_s: float, *, window: int = 2, **kwargs: Any) -> None:
+        self.window = int(window)
+        self._strides: list[float] = []
+        super().__init__(period_s, **kwargs)
+
+    @property
+    def strides(self) -> list[float]:
+        """The last ``window`` (clipped) strides (s), oldest first (do not modify)."""
+        return self._strides
+
+    def reset(self, t_s: float) -> None:
+        super().reset(t_s)
+        self._strides = []
+
+    def _on_stride(self, stride_s: float) -> None:
+        st = self._strides
+        st.append(stride_s)
+        if len(st) > self.window:
+            del st[0]
+        self.period_s = sum(st) / len(st)
+
+
+class ThighPhaseEstimator:
+    """Gait phase WITHIN the stride from the thigh IMU: a phase portrait with a learned map.
+
+    Heel strikes give the phase once per stride; after a cadence change a phase extrapolated
+    from past strides drifts until the stride estimate catches up (one stride or more). The
+    thigh angle traces one loop per stride against its own integral, so the portrait angle ::
+
+        x = h - c,   I' = x - leak I,   theta = atan2(omega (I - I_c), x)   in [0, 2 pi)
+
+    advances with the gait phase at every instant (``h`` the thigh angle, ``c`` the mean of
+    ``h`` over the last strides, ``I_c`` the integral's offset: its mean over the last stride,
+    decaying like the integrator, ``omega`` the phase rate, which brings
+    the integral to the angle's scale: for ``h = c + A cos(phi)``, ``theta = phi``). The
+    integral rather than the measured rate because it damps the thigh curve's higher
+    harmonics: on the typical thigh curve (Winter) ``theta`` grows monotonically with the
+    phase (slope 0.7-1.5), while the angle/rate portrait turns backwards around heel strike.
+    ``theta`` is not the gait phase itself; the map ``phase = theta + D(theta)`` is learned:
+    ``D`` holds ``n_bins`` offsets on ``theta`` (circular linear interpolation between bin
+    centres). At every heel strike the stride just completed labels its own samples with the
+    phase of a rate changing linearly over the stride, ``w0 t + a t^2 / 2`` with ``phi(T_k) =
+    2 pi`` and ``a`` from the last two stride durations (exact at a constant cadence, and on a
+    steady cadence ramp), and each visited bin moves towards the mean offset of its samples
+    (weight ``learn_rate``; 1 the first time).
+    A stride is not learned from when an input was non-finite during it, or when it differs
+    from the previous one by more than ``max_stride_change`` (a missed strike). The estimate
+    is withheld (:attr:`ready` False, NaN) until ``min_strides`` strides have been learned,
+    while the thigh's half-range is below ``min_amplitude_rad``, and once 1.5 strides have
+    passed without a heel strike (the gait stopped). The phase rate
+    ``omega`` (rad/s) is the first-order low-pass (``rate_time_constant_s``) of the estimate's
+    own increments, bounded to [0.6, 1.6] x the heel-strike rate; below 0.75 x that rate the
+    estimate is withheld too (the thigh is slowing to a stop).
+
+    Plain floats and preallocated lists: :meth:`update` is an ``atan2``, one table read and a
+    few accumulations; the per-stride learning (:meth:`heel_strike`) loops over the bins.
+
+    Parameters
+    ----------
+    n_bins:
+        Bins of the learned map on ``theta`` (8..1024).
+    learn_rate:
+        Weight of a new stride in the map (0 < w <= 1).
+    min_strides:
+        Strides learned before the estimate is used (>= 1).
+    rate_time_constant_s:
+        Time constant of the phase-rate low-pass (s).
+    leak_rad_s:
+        Leak of the integrator (1/s); small against the stride rate.
+    min_amplitude_rad:
+        Smallest thigh half-range (rad) for which the portrait is trusted.
+    max_stride_change:
+        Relative stride-to-stride change above which a stride is not learned from.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_bins: int = 64,
+        learn_rate: float = 0.5,
+        min_strides: int = 2,
+        rate_time_constant_s: float = 0.3,
+        leak_rad_s: float = 0.5,
+        min_amplitude_rad: float = math.radians(4.0),
+        max_stride_change: float = 0.3,
+    ) -> None:
+        if isinstance(n_bins, bool) or not isinstance(n_bins, int) or not 8 <= n_bins <= 1024:
+            raise InputError(f"must be an integer in 8..1024, got {n_bins!r}",
+                             key="thigh_phase.n_bins")
+        if isinstance(min_strides, bool) or not isinstance(min_strides, int) or min_strides < 1:
+            raise InputError(f"must be an integer >= 1, got {min_strides!r}",
+                             key="thigh_phase.min_strides")
+        for key, v, hi in (("learn_rate", learn_rate, 1.0),
+                           ("rate_time_constant_s", rate_time_constant_s, 10.0),
+                           ("leak_rad_s", leak_rad_s, 10.0),
+                           ("min_amplitude_rad", min_amplitude_rad, 1.0),
+                           ("max_stride_change", max_stride_change, 1.0)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and 0.0 < v <= hi):
+                raise InputError(f"must be a number in (0, {hi:g}], got {v!r}",
+                                 key=f"thigh_phase.{key}")
+        self.n_bins = n_bins
+        self.learn_rate = float(learn_rate)
+        self.min_strides = min_strides
+        self.rate_time_constant_s = float(rate_time_constant_s)
+        self.leak_rad_s = float(leak_rad_s)
+        self.min_amplitude_rad = float(min_amplitude_rad)
+        self.max_stride_change = float(max_stride_change)
+        self._bins_per_rad = n_bins / TWO_PI
+        self._k_dt = math.nan
+        self._k = 0.0
+        self.reset(1.0)
+
+    def reset(self, period_s: float) -> None:
+        """Forget the map and the thigh statistics; ``period_s`` (s) seeds the phase rate."""
+        nb = self.n_bins
+        self.table = [0.0] * nb
+        self._learned = [False] * nb
+        self.strides_learned = 0
+        self.ready = False
+        w = TWO_PI / period_s
+        self.omega_rad_s = w
+        self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, 0.75 * w
+        self.phase = math.nan
+        self.theta = math.nan
+        self.half_range_rad = 0.0
+        self._center = math.nan     # mean thigh angle (rad)
+        self._icenter = math.nan    # mean of the integral (rad s)
+        self._integral = 0.0
+        self._t0 = math.nan
+        self._half_stride = 0.5 * period_s
+        self._overdue = 1.5 * period_s
+        self._last_stride = math.nan
+        self._clear_stride()
+
+    def _clear_stride(self) -> None:
+        nb = self.n_bins
+        self._n_lo = [0] * nb
+        self._t_lo = [0.0] * nb
+        self._t2_lo = [0.0] * nb
+        self._th_lo = [0.0] * nb
+        self._n_hi = [0] * nb
+        self._t_hi = [0.0] * nb
+        self._t2_hi = [0.0] * nb
+        self._th_hi = [0.0] * nb
+        self._hmin = math.inf
+        self._hmax = -math.inf
+        self._hsum = 0.0
+        self._isum = 0.0
+        self._n = 0
+        self._clean = True
+
+    def heel_strike(self, t_s: float, period_s: float) -> None:
+        """A heel strike at ``t_s`` (s): learn from the stride it completes, start the next.
+
+        ``period_s`` is the heel-strike stride estimate (s): the phase rate's seed until the
+        estimate is ready, and the centre of its bounds.
+        """
+        t0 = self._t0
+        if self._clean and math.isfinite(t0) and self._n > 0:
+            stride = t_s - t0
+            prev = self._last_stride
+            ok = 0.2 < stride < 5.0 and (not math.isfinite(prev) or abs(stride / prev - 1.0)
+                                          <= self.max_stride_change)
+            self._last_stride = stride
+            if ok and self.half_range_rad >= self.min_amplitude_rad and math.isfinite(
+                    self._icenter):
+                self._learn(stride, prev if ok and math.isfinite(prev) else stride)
+            self.half_range_rad = 0.5 * (self._hmax - self._hmin)
+            mean_h = self._hsum / self._n
+            mean_i = self._isum / self._n
+            if math.isfinite(self._center):
+                self._center += 0.5 * (mean_h - self._center)
+                # the integral's offset decays like the integrator (e^(-leak t)); its stride
+                # mean is its value half a stride ago
+                self._icenter = mean_i * math.exp(-0.5 * self.leak_rad_s * stride)
+            else:
+                self._center = mean_h
+                self._integral = 0.0
+            self._half_stride = 0.5 * stride
+            self._overdue = 3.0 * self._half_stride
+        else:
+            self._last_stride = math.nan
+        self._t0 = t_s
+        self._clear_stride()
+        self.ready = (self.strides_learned >= self.min_strides
+                      and self.half_range_rad >= self.min_amplitude_rad)
+        if math.isfinite(period_s) and period_s > 0.0:
+            w = TWO_PI / period_s
+            self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, 0.75 * w
+            if not self.ready:
+                self.omega_rad_s = w
+        if not self.ready:
+            self.phase = math.nan
+
+    def _learn(self, stride_s: float, prev_s: float) -> None:
+        """One stride's labels into the map (see the class docstring).
+
+        The label of a sample ``t`` s after the strike is ``w0 t + acc t^2 / 2``: the phase
+        of a rate that changes linearly over the stride, at the change seen between the
+        previous stride (``prev_s``) and this one (``stride_s``), with ``phi(T) = 2 pi``.
+        """
+        w_new = self.learn_rate
+        table, learned = self.table, self._learned
+        w_mean = TWO_PI / stride_s
+        acc = (w_mean - TWO_PI / prev_s) / (0.5 * (stride_s + prev_s))
+        w0 = w_mean - 0.5 * acc * stride_s
+        ha = 0.5 * acc
+        for b in range(self.n_bins):
+            nl, nh = self._n_lo[b], self._n_hi[b]
+            if nl + nh == 0:
+                continue
+            if nl:
+                off = wrap_pi((w0 * self._t_lo[b] + ha * self._t2_lo[b] - self._th_lo[b]) / nl)
+                if nh:
+                    off_hi = wrap_pi((w0 * self._t_hi[b] + ha * self._t2_hi[b]
+                                    - self._th_hi[b]) / nh)
+                    off += wrap_pi(off_hi - off) * nh / (nl + nh)
+            else:
+                off = wrap_pi((w0 * self._t_hi[b] + ha * self._t2_hi[b] - self._th_hi[b]) / nh)
+            if learned[b]:
+                table[b] = wrap_pi(table[b] + w_new * wrap_pi(off - table[b]))
+            else:
+                table[b] = wrap_pi(off)
+                learned[b] = True
+        if not all(learned):
+            self._fill()
+        self.strides_learned += 1
+
+    def _fill(self) -> None:
+        """Bins never visited: circular linear interpolation between learned neighbours."""
+        nb = self.n_bins
+        idx = [b for b in range(nb) if self._learned[b]]
+        if not idx or len(idx) == nb:
+            return
+        table = self.table
+        for j, b0 in enumerate(idx):
+            b1 = idx[(j + 1) % len(idx)]
+            gap = (b1 - b0) % nb or nb
+            d = wrap_pi(table[b1] - table[b0])
+            for s in range(1, gap):
+                table[(b0 + s) % nb] = wrap_pi(table[b0] + d * s / gap)
+
+    def update(self, t_s: float, dt_s: float, hip_rad: float) -> float:
+        """One sample of the thigh angle (rad) at ``t_s`` (s), ``dt_s`` (s) after the last;
+        the phase (rad, in [0, 2 pi)) when :attr:`ready`, else NaN (also for a non-finite
+        input, which also keeps the running stride out of the map)."""
+        if not hip_rad - hip_rad == 0.0:  # NaN or infinite
+            self._clean = False
+            self.phase = math.nan
+            return math.nan
+        if hip_rad < self._hmin:
+            self._hmin = hip_rad
+        if hip_rad > self._hmax:
+            self._hmax = hip_rad
+        self._hsum += hip_rad
+        self._n += 1
+        c = self._center
+        if c != c:  # the first stride: its mean is not known yet
+            return math.nan
+        x = hip_rad - c
+        ig = self._integral + dt_s * (x - self.leak_rad_s * self._integral)
+        self._integral = ig
+        self._isum += ig
+        ic = self._icenter
+        if ic != ic:
+            return math.nan
+        ic -= dt_s * self.leak_rad_s * ic
+        self._icenter = ic
+        th = math.atan2(self.omega_rad_s * (ig - ic), x)
+        if th < 0.0:
+            th += TWO_PI
+        self.theta = th
+        nb = self.n_bins
+        b = int(th * self._bins_per_rad)
+        if b >= nb:
+            b = nb - 1
+        d = t_s - self._t0
+        if d > self._overdue:  # no heel strike for 1.5 strides: the gait stopped
+            self._clean = False
+            self.phase = math.nan
+            return math.nan
+        if d < self._half_stride:
+            self._n_lo[b] += 1
+            self._t_lo[b] += d
+            self._t2_lo[b] += d * d
+            self._th_lo[b] += th
+        else:
+            self._n_hi[b] += 1
+            self._t_hi[b] += d
+            self._t2_hi[b] += d * d
+            self._th_hi[b] += th
+        if not self.ready:
+            return math.nan
+        # the learned map, read between bin centres
+        xb = th * self._bins_per_rad - 0.5
+        j0 = math.floor(xb)
+        a = xb - j0
+        j0 %= nb
+        table = self.table
+        v0 = table[j0]
+        dv = phase_difference(table[j0 + 1 if j0 + 1 < nb else 0] - v0)
+        ph = (th + v0 + a * dv) % TWO_PI
+        prev = self.phase
+        if prev == prev:  # the phase rate from the estimate's own increments
+            dph = phase_difference(ph - prev)
+            if dt_s != self._k_dt:
+                self._k_dt = dt_s
+                self._k = dt_s / (self.rate_time_constant_s + dt_s)
+            w = self.omega_rad_s + self._k * (dph / dt_s - self.omega_rad_s)
+            self.omega_rad_s = self._w_lo if w < self._w_lo else (
+                self._w_hi if w > self._w_hi else w)
+        self.phase = ph
+        if self.omega_rad_s < self._w_slow:  # the thigh is slowing to a stop
+            self._clean = False
+            return math.nan
+        return ph
