@@ -15,12 +15,14 @@ the file, and never a foreign exception or a traceback (``docs/input-files.md``)
 - **UTF-8 only** (a leading byte-order mark is skipped); a bad byte is reported with its line.
 - **Bounded nesting.** Arrays and tables nested deeper than :data:`MAX_NESTING` levels are
   refused (and a parser's own ``RecursionError`` is turned into the same error).
-- **Finite numbers only.** :func:`is_finite_number` / :func:`finite_float` accept ``int`` and
-  ``float`` but not ``bool`` (``True`` is not a number), never coerce strings, and treat an
-  integer too large for a double (a 400-digit literal) as out of range rather than raising
-  ``OverflowError``. JSON's ``NaN``/``Infinity`` are refused at parse time.
+- **Finite numbers only, one rule.** :func:`finite_float` (and :func:`is_finite_number`)
+  accept ``int`` and ``float`` but not ``bool`` (``True`` is not a number), never coerce
+  strings, and treat an integer too large for a double (a 400-digit literal) as out of range
+  rather than raising ``OverflowError``; :func:`finite_int` wants an ``int`` (``2.0`` is not
+  one); both check open or closed bounds. JSON's ``NaN``/``Infinity`` are refused at parse time.
 - **Keys named exactly.** :func:`check_keys` refuses unknown keys naming the dotted path
-  (``pairs[0].participants.P1.dmp.period_s``), :func:`join_key` builds such paths.
+  (``pairs[0].participants.P1.dmp.period_s``), :func:`join_key` builds such paths;
+  :func:`load_toml` with ``table=`` and ``known=`` reads one table of a file strictly.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ __all__ = [
     "check_nesting",
     "decode_text",
     "finite_float",
+    "finite_int",
     "is_finite_number",
     "join_key",
     "load_json",
@@ -58,6 +61,7 @@ __all__ = [
     "parse_json",
     "parse_toml",
     "read_bytes",
+    "toml_table",
 ]
 
 #: Largest TOML/JSON file read (configs, profiles, scenarios, model files, dataset.toml).
@@ -217,11 +221,36 @@ def parse_json(text: str, *, source: _Src, error: type[InputError] = InputError)
 
 def load_toml(path: str | PathLike[str], *, source: _Src = None,
               error: type[InputError] = InputError, max_bytes: int = MAX_CONFIG_BYTES,
-              inside: str | PathLike[str] | None = None) -> dict[str, Any]:
-    """Read and parse a TOML file under the rules of this module."""
+              inside: str | PathLike[str] | None = None, table: str | None = None,
+              known: Iterable[str] | None = None) -> dict[str, Any]:
+    """Read and parse a TOML file under the rules of this module.
+
+    With ``table`` (a dotted name, ``"reference.options"``) the result is that table (missing,
+    or not a table: ``error`` naming it); with ``known`` its keys must be among those
+    (:func:`check_keys`, the dotted key of the first unknown one in the error).
+    """
     src = str(path) if source is None else str(source)
     raw = read_bytes(path, source=src, max_bytes=max_bytes, error=error, inside=inside)
-    return parse_toml(decode_text(raw, source=src, error=error), source=src, error=error)
+    doc = parse_toml(decode_text(raw, source=src, error=error), source=src, error=error)
+    if table is not None:
+        doc = toml_table(doc, table, source=src, error=error)
+    if known is not None:
+        check_keys(doc, known, source=src, prefix=table or "", error=error)
+    return doc
+
+
+def toml_table(doc: Mapping[str, Any], table: str, *, source: _Src,
+               error: type[InputError] = InputError) -> dict[str, Any]:
+    """The table ``doc[a][b]...`` for the dotted name ``table`` (``"a.b"``); ``error`` naming
+    ``table`` when it is missing or not a table."""
+    node: Any = doc
+    for part in table.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            raise error("missing table", source=source, key=table)
+        node = node[part]
+    if not isinstance(node, dict):
+        raise error(f"must be a table, got {type(node).__name__}", source=source, key=table)
+    return node
 
 
 def load_json(path: str | PathLike[str], *, source: _Src = None,
@@ -253,27 +282,55 @@ def is_finite_number(value: Any) -> bool:
         return False
 
 
-def finite_float(value: Any, key: str | None = None, *, source: _Src = None,
-                 error: type[InputError] = InputError, lo: float | None = None,
-                 hi: float | None = None, lo_open: bool = False) -> float:
-    """``value`` as a float if it is a finite number within ``[lo, hi]``, else ``error``.
+def _shown(value: Any) -> str:
+    what = type(value).__name__
+    if isinstance(value, (str, bool)):
+        return f"{what} {value!r}"
+    if isinstance(value, int):
+        return "an integer out of range"
+    return f"{value!r}" if isinstance(value, float) else what
 
-    Strings are refused, not converted; ``True``/``False`` are not numbers. ``lo_open``
-    makes the lower bound strict (``> lo``).
-    """
-    if not is_finite_number(value):
-        what = type(value).__name__
-        shown = f"{what} {value!r}" if isinstance(value, (str, bool)) else (
-            "an integer out of range" if isinstance(value, int) else f"{value!r}"
-            if isinstance(value, float) else what)
-        raise error(f"must be a finite number, got {shown}", source=source, key=key)
-    v = float(value)
+
+def _check_number(value: Any, key: str | None, source: _Src, error: type[InputError],
+                  integer: bool, lo: float | None, hi: float | None, lo_open: bool,
+                  hi_open: bool) -> float | int:
+    """The one number rule (module docstring): finite, ``int`` where ``integer``, within
+    the bounds, ``bool`` never; the value as ``int`` or ``float``."""
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise error(f"must be an integer, got {_shown(value)}", source=source, key=key)
+        v: float | int = value
+    else:
+        if not is_finite_number(value):
+            raise error(f"must be a finite number, got {_shown(value)}", source=source, key=key)
+        v = float(value)
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise error(f"must be {'>' if lo_open else '>='} {lo}, got {v!r}", source=source,
                     key=key)
-    if hi is not None and v > hi:
-        raise error(f"must be <= {hi}, got {v!r}", source=source, key=key)
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        raise error(f"must be {'<' if hi_open else '<='} {hi}, got {v!r}", source=source,
+                    key=key)
     return v
+
+
+def finite_float(value: Any, key: str | None = None, *, source: _Src = None,
+                 error: type[InputError] = InputError, lo: float | None = None,
+                 hi: float | None = None, lo_open: bool = False, hi_open: bool = False
+                 ) -> float:
+    """``value`` as a float if it is a finite number within ``[lo, hi]``, else ``error``.
+
+    Strings are refused, not converted; ``True``/``False`` are not numbers. ``lo_open`` /
+    ``hi_open`` make a bound strict (``> lo``, ``< hi``).
+    """
+    return float(_check_number(value, key, source, error, False, lo, hi, lo_open, hi_open))
+
+
+def finite_int(value: Any, key: str | None = None, *, source: _Src = None,
+               error: type[InputError] = InputError, lo: int | None = None,
+               hi: int | None = None) -> int:
+    """``value`` if it is an ``int`` (not a ``bool``, not a float such as ``2.0``) within
+    ``[lo, hi]``, else ``error`` naming ``key``."""
+    return int(_check_number(value, key, source, error, True, lo, hi, False, False))
 
 
 def check_keys(table: Mapping[str, Any], known: Iterable[str], *, source: _Src,

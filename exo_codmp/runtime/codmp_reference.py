@@ -46,13 +46,13 @@ the new weights are installed at heel strikes only, so the reference never jumps
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from exo_codmp.errors import InputError
+from exo_codmp.runtime.codmp_options import CoDMPOptions
 from exo_codmp.runtime.reference import (
     INVALID_REFERENCE,
     Measurements,
@@ -70,247 +70,82 @@ from exo_codmp.units import RAD_PER_DEG
 __all__ = ["CoDMPReference", "StrideMeanClock", "codmp_factory"]
 
 
-def _bad(key: str, message: str) -> InputError:
-    return InputError(message, key=f"reference.{key}")
-
-
-def _number(v: Any) -> bool:
-    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
-
-
-def check_options(options: Mapping[str, Any]) -> None:
-    """Check the :class:`CoDMPReference` options present in ``options`` (a reference table of
-    a config, or the constructor's arguments): InputError naming ``reference.<key>``.
-
-    :meth:`CoDMPReference.from_model_file` calls it before the constructor, so that in the
-    compiled core (whose constructor checks argument types itself, with a TypeError) a bad
-    value in a config still names its key."""
-    o = options
-    for key in ("lever_arm_m", "e_max_n", "spike_gate_n", "spike_hold_s", "memory_cycles",
-                "cuff_stiffness_nm_rad"):
-        if key in o:
-            v = o[key]
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise _bad(key, f"must be a finite number > 0, got {v!r}")
-    if "coupling_sign" in o and o["coupling_sign"] not in (1, -1):
-        raise _bad("coupling_sign", "must be 1 or -1")
-    if "interaction_sign" in o and o["interaction_sign"] not in (1, -1, 1.0, -1.0):
-        raise _bad("interaction_sign", "must be 1 or -1")
-    if "phase_gain" in o and not (_number(o["phase_gain"]) and o["phase_gain"] >= 0):
-        raise _bad("phase_gain", "must be >= 0")
-    if "stride_window" in o:
-        v = o["stride_window"]
-        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 8:
-            raise _bad("stride_window", f"must be an integer in 1..8, got {v!r}")
-    for key in ("thigh_phase", "ilc_cadence_scaled"):
-        if key in o and not isinstance(o[key], bool):
-            raise _bad(key, f"must be true or false, got {o[key]!r}")
-    if "thigh_phase_gain" in o:
-        v = o["thigh_phase_gain"]
-        if not (_number(v) and v >= 0):
-            raise _bad("thigh_phase_gain", f"must be a finite number >= 0, got {v!r}")
-    v = o.get("ilc_transient_change")
-    if v is not None and not (_number(v) and v > 0):
-        raise _bad("ilc_transient_change", f"must be a number > 0 or absent, got {v!r}")
-    if "thigh_phase_max_dev" in o:
-        v = o["thigh_phase_max_dev"]
-        if not (_number(v) and 0.0 < v <= 0.5):
-            raise _bad("thigh_phase_max_dev",
-                       f"must be a fraction of the cycle in (0, 0.5], got {v!r}")
-    v = o.get("forcing_table")
-    if isinstance(v, str) and v != "auto":
-        raise _bad("forcing_table", f"must be a number of points, \"auto\" or absent, got {v!r}")
-    for name in ("Q", "L", "c", "bound"):
-        v = o.get(f"ilc_{name}")
-        if v is not None and not (_number(v) and v >= 0 and (name != "Q" or v <= 1.0)):
-            raise _bad(f"ilc_{name}", f"must be a finite number >= 0"
-                                      f"{' and <= 1' if name == 'Q' else ''}, got {v!r}")
-    v = o.get("thigh_options")
-    if v is not None and not isinstance(v, dict):
-        raise _bad("thigh_options", "must be a table of ThighPhaseEstimator options")
-    if "ilc_cadence_power" in o:
-        v = o["ilc_cadence_power"]
-        if not (_number(v) and 0.0 <= v <= 3.0):
-            raise _bad("ilc_cadence_power", f"must be a number in [0, 3], got {v!r}")
-
-
 class CoDMPReference:
-    """The Co-DMP reference generator (module docstring for the equations and the mapping).
+    """The Co-DMP reference generator: a fitted knee DMP coupled to the measured interaction
+    torque, its ILC feedforward learned cycle by cycle, its phase locked to the gait.
 
-    Parameters
-    ----------
-    dmp:
-        A fitted :class:`~exo_codmp.dmp.PeriodicDMP` of the knee, in degrees.
-    ilc:
-        A :class:`~exo_codmp.dmp.PhaseILC` (its learned feedforward is kept) or None for a new
-        one with the paper's defaults (Q 0.9, L 0.1, c 0.1).
-    coupling_sign:
-        +1 or -1: this participant's coupling is ``sign * C12`` (from the model file).
-    lever_arm_m:
-        Knee axis to cuff distance (m): ``F = tau_int / lever_arm_m``.
-    interaction_sign:
-        +1 when the sensor reports positive for "the exoskeleton pushes the knee into flexion".
-    c1, c2:
-        Coupling gains of Eqs. 11-14 (from the model's learner configuration).
-    e_max_n:
-        Bound on ``|e|`` per sample (N).
-    spike_gate_n, spike_hold_s:
-        A sample differing from the previous accepted one by more than ``spike_gate_n`` is
-        replaced by it, for at most ``spike_hold_s`` (then the new level is accepted).
-    phase_gain:
-        Phase-lock gain (1/s) of the DMP phase to the heel-strike phase.
-    stride_window:
-        Strides averaged for the stride-period estimate (1..8; default 2).
-    online_regression:
-        Update the DMP shape online (FullRLS, memory ``memory_cycles`` strides).
-    cuff_stiffness_nm_rad:
-        Cuff stiffness used to estimate the wearer's knee for the regression.
-    period_s:
-        Stride period assumed until two heel strikes are seen (default: the model's).
-    ilc_Q, ilc_L, ilc_c:
-        Override the model's ILC gains (Eqs. 15-16) for the exoskeleton (None: keep).
-    ilc_bound:
-        Bound on the learned feedforward ``|F_c|`` (coupling units, N; None: the model's).
-    thigh_phase:
-        Estimate the phase within the stride from the thigh IMU
-        (:class:`~exo_codmp.signals.gait_phase.ThighPhaseEstimator`) when it is learned and
-        agrees with the heel-strike phase; else (no IMU, NaN, standing, disagreement) the
-        heel-strike phase is used, as with False.
-    thigh_phase_gain:
-        Phase-lock gain (1/s) of the DMP phase to the thigh phase.
-    thigh_phase_max_dev:
-        Largest disagreement (fraction of a cycle) between the thigh and the heel-strike
-        phase for which the thigh phase is used (default 0.25: a +20 % cadence step leaves
-        the heel-strike phase 1/6 of a cycle behind by the end of the first faster stride).
-    thigh_options:
-        Keyword options of :class:`~exo_codmp.signals.gait_phase.ThighPhaseEstimator`.
-    forcing_table:
-        Points of the DMP's forcing table (:meth:`PeriodicDMP.use_forcing_table`; None: the
-        exact per-step kernel sum; ``"auto"``, the default: 4096, or None with
-        ``online_regression``, whose weight updates would rebuild the table, ~1 ms, at every
-        heel strike).
-    ilc_transient_change:
-        De-weight the ILC update (Eq. 16) of a cycle whose stride differs from the one before
-        by the relative change ``d``: weight ``1 / (1 + (d / ilc_transient_change)^2)``
-        (:meth:`PhaseILC.end_cycle`); None (default): every cycle has weight 1 (the paper).
-    ilc_cadence_scaled, ilc_cadence_power:
-        A second ILC channel (default off): ``C += k (omega / omega_model)^p y''(phi)``,
-        ``y''`` the model cycle's curvature in phase (unit RMS, per ILC bin) and ``k`` (N)
-        learned by Eq. 16 from the part of each cycle's error along that shape, which the
-        phase table then does not learn; so that part of the learned coupling follows the
-        cadence (``omega`` the DMP's phase rate, ``p = ilc_cadence_power``, default 1).
+    ``dmp`` is a fitted :class:`~exo_codmp.dmp.PeriodicDMP` of the knee (degrees), ``ilc`` a
+    :class:`~exo_codmp.dmp.PhaseILC` (None: a new one with the paper's gains) and ``options``
+    a :class:`~exo_codmp.runtime.codmp_options.CoDMPOptions`. The module docstring has the
+    equations; ``docs/runtime.md`` ("The Co-DMP generator's options") what each option does.
     """
 
     name = "codmp"
 
-    def __init__(
-        self,
-        dmp: Any,
-        ilc: Any = None,
-        *,
-        coupling_sign: int = 1,
-        lever_arm_m: float = 0.15,
-        interaction_sign: float = 1.0,
-        c1: float = 1.0,
-        c2: float = 0.0,
-        e_max_n: float = 300.0,
-        spike_gate_n: float = 60.0,
-        spike_hold_s: float = 0.02,
-        phase_gain: float = 4.0,
-        online_regression: bool = False,
-        memory_cycles: float = 3.0,
-        cuff_stiffness_nm_rad: float = 300.0,
-        period_s: float | None = None,
-        ilc_Q: float | None = None,
-        ilc_L: float | None = None,
-        ilc_c: float | None = None,
-        ilc_bound: float | None = 60.0,
-        stride_window: int = 2,
-        thigh_phase: bool = True,
-        thigh_phase_gain: float = 30.0,
-        thigh_phase_max_dev: float = 0.25,
-        forcing_table: int | str | None = "auto",
-        thigh_options: dict[str, Any] | None = None,
-        ilc_transient_change: float | None = None,
-        ilc_cadence_scaled: bool = False,
-        ilc_cadence_power: float = 1.0,
-    ) -> None:
+    def __init__(self, dmp: Any, ilc: Any = None, options: CoDMPOptions | None = None) -> None:
         from exo_codmp.dmp import PhaseILC
 
         if not getattr(dmp, "fitted", False):
             raise InputError("the DMP is not fitted", key="reference.model")
-        check_options({
-            "lever_arm_m": lever_arm_m, "e_max_n": e_max_n, "spike_gate_n": spike_gate_n,
-            "spike_hold_s": spike_hold_s, "memory_cycles": memory_cycles,
-            "cuff_stiffness_nm_rad": cuff_stiffness_nm_rad, "coupling_sign": coupling_sign,
-            "interaction_sign": interaction_sign, "phase_gain": phase_gain,
-            "stride_window": stride_window, "thigh_phase": thigh_phase,
-            "thigh_phase_gain": thigh_phase_gain, "ilc_transient_change": ilc_transient_change,
-            "thigh_phase_max_dev": thigh_phase_max_dev, "forcing_table": forcing_table,
-            "ilc_Q": ilc_Q, "ilc_L": ilc_L, "ilc_c": ilc_c, "ilc_bound": ilc_bound,
-            "thigh_options": thigh_options, "ilc_cadence_scaled": ilc_cadence_scaled,
-            "ilc_cadence_power": ilc_cadence_power})
+        o = CoDMPOptions() if options is None else options
+        self.options = o
+        forcing_table = o.forcing_table
         self.dmp = dmp
         if forcing_table == "auto":
             # a table rebuild costs ~1 ms: not at every heel strike of the online regression
-            forcing_table = None if online_regression else 4096
+            forcing_table = None if o.online_regression else 4096
         try:
             dmp.use_forcing_table(forcing_table)
         except InputError as err:
             raise InputError(err.message, key="reference.forcing_table") from err
         self.ilc = PhaseILC() if ilc is None else ilc
         gains: tuple[tuple[str, float | None], ...] = (
-            ("Q", ilc_Q), ("L", ilc_L), ("c", ilc_c), ("bound", ilc_bound))
+            ("Q", o.ilc_Q), ("L", o.ilc_L), ("c", o.ilc_c), ("bound", o.ilc_bound))
         for name, val in gains:
             if val is not None:
                 setattr(self.ilc, name, float(val))
         if self.ilc.bound is not None:
             self.ilc.feedforward = np.clip(self.ilc.feedforward, -self.ilc.bound,
                                            self.ilc.bound)
-        self.coupling_sign = int(coupling_sign)
-        self.lever_arm_m = float(lever_arm_m)
-        self.interaction_sign = float(interaction_sign)
-        self.c1 = float(c1)
-        self.c2 = float(c2)
-        self.e_max_n = float(e_max_n)
-        self.spike_gate_n = float(spike_gate_n)
-        self.spike_hold_s = float(spike_hold_s)
-        self.phase_gain = float(phase_gain)
-        self.cuff_stiffness = float(cuff_stiffness_nm_rad)
+        self.coupling_sign = o.coupling_sign
+        self.lever_arm_m = o.lever_arm_m
+        self.interaction_sign = o.interaction_sign
+        self.c1 = o.c1
+        self.c2 = o.c2
+        self.e_max_n = o.e_max_n
+        self.spike_gate_n = o.spike_gate_n
+        self.spike_hold_s = o.spike_hold_s
+        self.phase_gain = o.phase_gain
+        self.cuff_stiffness = o.cuff_stiffness_nm_rad
         self.model_period_s = float(dmp.period_s)
-        self.stride_window = int(stride_window)
+        self.stride_window = o.stride_window
         self.gait = StrideMeanClock(
-            float(period_s) if period_s is not None else self.model_period_s,
+            o.period_s if o.period_s is not None else self.model_period_s,
             window=self.stride_window)
-        try:
-            self.thigh: ThighPhaseEstimator | None = (
-                ThighPhaseEstimator(**(thigh_options or {})) if thigh_phase else None)
-        except TypeError as err:
-            raise InputError(f"bad thigh-phase option: {err}",
-                             key="reference.thigh_options") from err
-        self.thigh_phase_gain = float(thigh_phase_gain)
-        self.thigh_phase_max_dev = float(thigh_phase_max_dev)
+        self.thigh: ThighPhaseEstimator | None = (
+            ThighPhaseEstimator(**(o.thigh_options or {})) if o.thigh_phase else None)
+        self.thigh_phase_gain = o.thigh_phase_gain
+        self.thigh_phase_max_dev = o.thigh_phase_max_dev
         self._max_dev_rad = TWO_PI * self.thigh_phase_max_dev
         self._w_model = TWO_PI / float(dmp.period_s)
-        self.ilc_transient_change = (None if ilc_transient_change is None
-                                     else float(ilc_transient_change))
+        self.ilc_transient_change = o.ilc_transient_change
         self.ilc_weight_last = 1.0
-        self.ilc_cadence_scaled = ilc_cadence_scaled
-        self.ilc_cadence_power = float(ilc_cadence_power)
+        self.ilc_cadence_scaled = o.ilc_cadence_scaled
+        self.ilc_cadence_power = o.ilc_cadence_power
         self.cadence_coef = 0.0  # N: the learned coefficient of the cadence-scaled shape
         self._shape: list[float] = []
-        if ilc_cadence_scaled:
+        if o.ilc_cadence_scaled:
             self._shape = self._curvature_shape(self.ilc.n_bins)
         self._shape_per_rad = self.ilc.n_bins / TWO_PI
         self._ilc0 = self.ilc.to_dict()
         self._weights0 = dmp.weights.copy()
         self.rls: Any = None
-        if online_regression:
+        if o.online_regression:
             from exo_codmp.dmp import FullRLS
 
             self.rls = FullRLS(dmp.centers, dmp.h, dmp.r, weights=dmp.weights,
-                               memory_cycles=float(memory_cycles))
-        self.memory_cycles = float(memory_cycles)
+                               memory_cycles=o.memory_cycles)
+        self.memory_cycles = o.memory_cycles
         self._reset_state(0.0)
 
     # ------------------------------------------------------------------ construction
@@ -350,11 +185,10 @@ class CoDMPReference:
         ilc = fp.ilc
         if ilc is None:
             ilc = PhaseILC(**{k: learner[k] for k in ("Q", "L", "c") if k in learner})
-        check_options(options)  # before the typed constructor: each bad value names its key
-        options.setdefault("coupling_sign", part.coupling_sign)
-        options.setdefault("c1", float(learner.get("c1", 1.0)))
-        options.setdefault("c2", float(learner.get("c2", 0.0)))
-        return cls(part.dmp, ilc, **options)
+        defaults = {"coupling_sign": part.coupling_sign, "c1": float(learner.get("c1", 1.0)),
+                    "c2": float(learner.get("c2", 0.0))}
+        opts = CoDMPOptions.from_mapping({**defaults, **options}, prefix="reference")
+        return cls(part.dmp, ilc, opts)
 
     # ------------------------------------------------------------------ protocol
     def _reset_state(self, t_s: float) -> None:
@@ -584,13 +418,13 @@ class CoDMPReference:
 
 def codmp_factory(**options: Any) -> CoDMPReference:
     """Entry-point factory: ``model`` (path to model.json), ``pair``, ``participant``, and the
-    keyword options of :class:`CoDMPReference`."""
+    options of :class:`~exo_codmp.runtime.codmp_options.CoDMPOptions`."""
     model = options.pop("model", None)
     if model is None:
         raise InputError("the codmp generator needs 'model' (a model.json of exo-codmp fit)",
                          key="reference.model")
     try:
         return CoDMPReference.from_model_file(model, **options)
-    except TypeError as err:
+    except TypeError as err:  # pair or participant of the wrong type (the typed signature)
         raise InputError(f"bad options for the 'codmp' generator: {err}",
                          key="reference") from err

@@ -62,10 +62,10 @@ from exo_codmp.config import (
     SafetyConfig,
     check_controller_within_safety,
     config_from_dict,
-    load_toml,
 )
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import finite_float, is_finite_number
+from exo_codmp.runtime.codmp_options import FROM_MODEL_FILE_KEYS, CoDMPOptions
+from exo_codmp.userfiles import finite_float, finite_int, is_finite_number, load_toml
 
 __all__ = [
     "ActuatorConfig",
@@ -80,11 +80,6 @@ __all__ = [
 ]
 
 
-def _num(key: str, v: float, *, lo: float | None = None, hi: float | None = None,
-         open_lo: bool = False) -> None:
-    finite_float(v, key, lo=lo, hi=hi, lo_open=open_lo)
-
-
 @dataclass(frozen=True)
 class BusConfig:
     """python-can bus arguments; ``None`` leaves the value to python-can's configuration."""
@@ -95,8 +90,8 @@ class BusConfig:
     receive_own_messages: bool = False
 
     def __post_init__(self) -> None:
-        if self.bitrate is not None and not (10_000 <= self.bitrate <= 8_000_000):
-            raise InputError(f"must be in [10000, 8000000], got {self.bitrate}", key="bitrate")
+        if self.bitrate is not None:
+            finite_int(self.bitrate, "bitrate", lo=10_000, hi=8_000_000)
 
     def kwargs(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -125,12 +120,12 @@ class ActuatorConfig:
     def __post_init__(self) -> None:
         if not self.profile:
             raise InputError("must name an actuator profile", key="profile")
-        if self.motor_id is not None and not (0 <= self.motor_id <= 0x7FF):
-            raise InputError(f"must be in [0, 2047], got {self.motor_id}", key="motor_id")
+        if self.motor_id is not None:
+            finite_int(self.motor_id, "motor_id", lo=0, hi=0x7FF)
         if self.reply_timeout_s is not None:
-            _num("reply_timeout_s", self.reply_timeout_s, lo=0.0, open_lo=True, hi=1.0)
+            finite_float(self.reply_timeout_s, "reply_timeout_s", lo=0.0, lo_open=True, hi=1.0)
         if self.firmware_timeout_s is not None:
-            _num("firmware_timeout_s", self.firmware_timeout_s, lo=0.0, hi=60.0)
+            finite_float(self.firmware_timeout_s, "firmware_timeout_s", lo=0.0, hi=60.0)
 
 
 @dataclass(frozen=True)
@@ -167,14 +162,19 @@ class ReferenceConfig:
                 "names installed plug-ins only (entry points of exo_codmp.reference_generators)"
                 "; set allow_import_path = true in [reference] to load code by path",
                 key="generator")
-        _num("lever_arm_m", self.lever_arm_m, lo=0.01, hi=1.0)
+        finite_float(self.lever_arm_m, "lever_arm_m", lo=0.01, hi=1.0)
         if self.interaction_sign not in (1, -1):
             raise InputError("must be 1 or -1", key="interaction_sign")
         if not isinstance(self.options, dict):
             raise InputError("must be a table", key="options")
-        if self.generator == "codmp" and not self.model:
-            raise InputError("the codmp generator needs a model file (exo-codmp fit)",
-                             key="model")
+        if self.generator == "codmp":
+            if not self.model:
+                raise InputError("the codmp generator needs a model file (exo-codmp fit)",
+                                 key="model")
+            # every option checked at load time, naming reference.options.KEY
+            CoDMPOptions.from_mapping(
+                {k: v for k, v in self.options.items() if k not in FROM_MODEL_FILE_KEYS},
+                prefix="options")
 
     def generator_options(self) -> dict[str, Any]:
         """Keyword options for the generator factory."""
@@ -200,11 +200,9 @@ class EnableConfig:
     timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
-        _num("reply_timeout_s", self.reply_timeout_s, lo=0.001, hi=10.0)
-        _num("timeout_s", self.timeout_s, lo=0.01, hi=60.0)
-        if isinstance(self.attempts, bool) or not 1 <= self.attempts <= 20:
-            raise InputError(f"must be an integer in [1, 20], got {self.attempts!r}",
-                             key="attempts")
+        finite_float(self.reply_timeout_s, "reply_timeout_s", lo=0.001, hi=10.0)
+        finite_float(self.timeout_s, "timeout_s", lo=0.01, hi=60.0)
+        finite_int(self.attempts, "attempts", lo=1, hi=20)
 
 
 @dataclass(frozen=True)
@@ -219,7 +217,7 @@ class GuardConfig:
 
     def __post_init__(self) -> None:
         if self.missed_periods is not None:
-            _num("missed_periods", self.missed_periods, lo=2.0, hi=1000.0)
+            finite_float(self.missed_periods, "missed_periods", lo=2.0, hi=1000.0)
 
 
 #: The guardian's deadline in control periods when ``[guard] missed_periods`` is not set: 3 for
@@ -248,7 +246,7 @@ class RuntimeConfig:
     source: str | None = None
 
     def __post_init__(self) -> None:
-        _num("rate_hz", self.rate_hz, lo=10.0, hi=10_000.0)
+        finite_float(self.rate_hz, "rate_hz", lo=10.0, hi=10_000.0)
         dt = 1.0 / self.rate_hz
         if not math.isclose(self.controller.dt_s, dt, rel_tol=1e-6):
             raise InputError(f"must equal 1/rate_hz = {dt:g} s", key="controller.dt_s")

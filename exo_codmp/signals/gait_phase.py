@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from exo_codmp.errors import InputError
 from exo_codmp.signals.heelstrike import HeelStrikeDetector
+from exo_codmp.userfiles import finite_float, finite_int
 
 __all__ = [
     "TWO_PI",
@@ -70,9 +70,7 @@ class GaitClock:
         max_stride_s: float = 3.0,
         detector: Any = None,
     ) -> None:
-        if not (math.isfinite(period_s) and period_s > 0):
-            raise InputError(f"period_s must be > 0, got {period_s!r}", key="period_s")
-        self.period0_s = float(period_s)
+        self.period0_s = finite_float(period_s, "period_s", lo=0.0, lo_open=True)
         self.alpha = float(alpha)
         self.min_stride_s = float(min_stride_s)
         self.max_stride_s = float(max_stride_s)
@@ -202,21 +200,14 @@ class ThighPhaseEstimator:
         min_amplitude_rad: float = math.radians(4.0),
         max_stride_change: float = 0.3,
     ) -> None:
-        if isinstance(n_bins, bool) or not isinstance(n_bins, int) or not 8 <= n_bins <= 1024:
-            raise InputError(f"must be an integer in 8..1024, got {n_bins!r}",
-                             key="thigh_phase.n_bins")
-        if isinstance(min_strides, bool) or not isinstance(min_strides, int) or min_strides < 1:
-            raise InputError(f"must be an integer >= 1, got {min_strides!r}",
-                             key="thigh_phase.min_strides")
+        finite_int(n_bins, "n_bins", lo=8, hi=1024)
+        finite_int(min_strides, "min_strides", lo=1)
         for key, v, hi in (("learn_rate", learn_rate, 1.0),
                            ("rate_time_constant_s", rate_time_constant_s, 10.0),
                            ("leak_rad_s", leak_rad_s, 10.0),
                            ("min_amplitude_rad", min_amplitude_rad, 1.0),
                            ("max_stride_change", max_stride_change, 1.0)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                    math.isfinite(v) and 0.0 < v <= hi):
-                raise InputError(f"must be a number in (0, {hi:g}], got {v!r}",
-                                 key=f"thigh_phase.{key}")
+            finite_float(v, key, lo=0.0, lo_open=True, hi=hi)
         self.n_bins = n_bins
         self.learn_rate = float(learn_rate)
         self.min_strides = min_strides

@@ -171,6 +171,23 @@ def test_an_event_kind_of_the_wrong_type_is_one_line(tmp_path: Path) -> None:
     one_line(["bench", str(p)], "scn.toml", "key 'events[0].kind'", "unknown event kind")
 
 
+# ------------------------------------------------------------------ the Co-DMP options table
+@pytest.mark.parametrize(("option", "key", "what"), [
+    ("ilc_Q = 1.5", "reference.options.ilc_Q", "<= 1.0"),
+    ("stride_window = 2.0", "reference.options.stride_window", "integer"),
+    ("thigh_phase = 1", "reference.options.thigh_phase", "true or false"),
+    ("e_max_n = -1", "reference.options.e_max_n", "> 0.0"),
+    ("colour = 'red'", "reference.options.colour", "unknown key"),
+    ("thigh_options = { n_bins = 4 }", "reference.options.thigh_options.n_bins", ">= 8"),
+    ("forcing_table = 8", "reference.options.forcing_table", "64"),
+])
+def test_a_bad_codmp_option_is_one_line_naming_its_dotted_key(
+        tmp_path: Path, option: str, key: str, what: str) -> None:
+    cfg = config(tmp_path, reference=f'generator = "codmp"\nmodel = {json.dumps(str(MODEL))}\n'
+                 f"[reference.options]\n{option}\n")
+    one_line(["run", "--config", str(cfg), "--check"], "exo.toml", f"key '{key}'", what)
+
+
 # ------------------------------------------------------------------ plug-ins by name only
 def test_a_code_path_as_generator_is_refused_without_the_opt_in(tmp_path: Path) -> None:
     marker = tmp_path / "ran"

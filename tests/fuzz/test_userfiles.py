@@ -1,4 +1,4 @@
-"""``exo_codmp.userfiles``: the one strict reader every loader uses (rules of docs/input-files.md)."""
+"""``exo_codmp.userfiles``: the one strict reader every loader uses (docs/input-files.md)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from exo_codmp.userfiles import (
     MAX_NESTING,
     check_keys,
     finite_float,
+    finite_int,
     is_finite_number,
     load_json,
     load_toml,
@@ -109,3 +110,34 @@ def test_check_keys_names_the_dotted_path() -> None:
 def test_a_file_name_with_a_line_separator_stays_one_line() -> None:
     msg = str(InputError("bad", source="a\u2028b\nc.toml", line=3))
     assert msg == "a\\u2028b\\nc.toml:3: bad" and len(msg.splitlines()) == 1
+
+
+def test_load_toml_reads_one_table_strictly(tmp_path: Path) -> None:
+    p = tmp_path / "c.toml"
+    p.write_text("[a.b]\nx = 1\ny = 2\n[c]\nz = 3\n")
+    assert load_toml(p, table="a.b", known=("x", "y")) == {"x": 1, "y": 2}
+    with pytest.raises(InputError) as info:
+        load_toml(p, table="a.b", known=("x",))
+    assert str(info.value).startswith(f"{p}: key 'a.b.y': unknown key")
+    with pytest.raises(InputError, match="key 'a.q': missing table"):
+        load_toml(p, table="a.q")
+    with pytest.raises(InputError, match="key 'c.z': must be a table, got int"):
+        load_toml(p, table="c.z")
+
+
+@pytest.mark.parametrize("value", [True, 2.0, "2", None, 1.5])
+def test_finite_int_wants_an_int_not_a_bool_or_a_float(value: object) -> None:
+    with pytest.raises(InputError, match="key 'n': must be an integer"):
+        finite_int(value, "n")
+
+
+def test_bounds_open_and_closed() -> None:
+    assert finite_int(8, "n", lo=8, hi=8) == 8
+    with pytest.raises(InputError, match="must be >= 8, got 7"):
+        finite_int(7, "n", lo=8)
+    with pytest.raises(InputError, match="must be < 1.0, got 1.0"):
+        finite_float(1, "x", hi=1.0, hi_open=True)
+    with pytest.raises(InputError, match="must be > 0.0, got 0.0"):
+        finite_float(0, "x", lo=0.0, lo_open=True)
+    assert finite_float(1, "x", hi=1.0) == 1.0 and isinstance(finite_float(1, "x"), float)
+

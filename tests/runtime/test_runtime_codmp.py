@@ -77,7 +77,7 @@ def test_the_ilc_override_and_its_bound() -> None:
      ({"colour": "red"}, "reference"), ({"thigh_phase": 1}, "reference.thigh_phase"),
      ({"thigh_phase_gain": -1.0}, "reference.thigh_phase_gain"),
      ({"thigh_phase_max_dev": 0.0}, "reference.thigh_phase_max_dev"),
-     ({"thigh_options": {"n_bins": 2}}, "thigh_phase.n_bins"),
+     ({"thigh_options": {"n_bins": 2}}, "reference.thigh_options.n_bins"),
      ({"thigh_options": {"colour": 1}}, "reference.thigh_options"),
      ({"forcing_table": 8}, "reference.forcing_table"),
      ({"forcing_table": "yes"}, "reference.forcing_table"),

@@ -231,14 +231,14 @@ def test_thigh_phase_is_not_used_before_the_thigh_swings() -> None:
 
 
 @pytest.mark.parametrize(("options", "key"), [
-    ({"n_bins": 4}, "thigh_phase.n_bins"),
-    ({"n_bins": 64.0}, "thigh_phase.n_bins"),
-    ({"min_strides": 0}, "thigh_phase.min_strides"),
-    ({"learn_rate": 0.0}, "thigh_phase.learn_rate"),
-    ({"learn_rate": 1.5}, "thigh_phase.learn_rate"),
-    ({"rate_time_constant_s": math.nan}, "thigh_phase.rate_time_constant_s"),
-    ({"leak_rad_s": -1.0}, "thigh_phase.leak_rad_s"),
-    ({"max_stride_change": True}, "thigh_phase.max_stride_change"),
+    ({"n_bins": 4}, "n_bins"),
+    ({"n_bins": 64.0}, "n_bins"),
+    ({"min_strides": 0}, "min_strides"),
+    ({"learn_rate": 0.0}, "learn_rate"),
+    ({"learn_rate": 1.5}, "learn_rate"),
+    ({"rate_time_constant_s": math.nan}, "rate_time_constant_s"),
+    ({"leak_rad_s": -1.0}, "leak_rad_s"),
+    ({"max_stride_change": True}, "max_stride_change"),
 ])
 def test_thigh_phase_options_are_validated(options: dict, key: str) -> None:  # type: ignore[type-arg]
     with pytest.raises(InputError) as info:
