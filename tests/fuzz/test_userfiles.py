@@ -119,9 +119,9 @@ def test_load_toml_reads_one_table_strictly(tmp_path: Path) -> None:
     with pytest.raises(InputError) as info:
         load_toml(p, table="a.b", known=("x",))
     assert str(info.value).startswith(f"{p}: key 'a.b.y': unknown key")
-    with pytest.raises(InputError, match="key 'a.q': missing table"):
+    with pytest.raises(InputError, match=r"key 'a\.q': missing table"):
         load_toml(p, table="a.q")
-    with pytest.raises(InputError, match="key 'c.z': must be a table, got int"):
+    with pytest.raises(InputError, match=r"key 'c\.z': must be a table, got int"):
         load_toml(p, table="c.z")
 
 
@@ -135,9 +135,9 @@ def test_bounds_open_and_closed() -> None:
     assert finite_int(8, "n", lo=8, hi=8) == 8
     with pytest.raises(InputError, match="must be >= 8, got 7"):
         finite_int(7, "n", lo=8)
-    with pytest.raises(InputError, match="must be < 1.0, got 1.0"):
+    with pytest.raises(InputError, match=r"must be < 1\.0, got 1\.0"):
         finite_float(1, "x", hi=1.0, hi_open=True)
-    with pytest.raises(InputError, match="must be > 0.0, got 0.0"):
+    with pytest.raises(InputError, match=r"must be > 0\.0, got 0\.0"):
         finite_float(0, "x", lo=0.0, lo_open=True)
     assert finite_float(1, "x", hi=1.0) == 1.0 and isinstance(finite_float(1, "x"), float)
 
