@@ -33,7 +33,7 @@ import os
 import re
 import stat
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -334,10 +334,13 @@ def finite_int(value: Any, key: str | None = None, *, source: _Src = None,
 
 
 def check_keys(table: Mapping[str, Any], known: Iterable[str], *, source: _Src,
-               prefix: str = "", error: type[InputError] = InputError) -> None:
-    """Refuse the first key of ``table`` not in ``known``, naming its dotted path."""
+               prefix: str = "", error: type[InputError] = InputError,
+               line_of: Callable[[str], int | None] | None = None) -> None:
+    """Refuse the first key of ``table`` not in ``known``, naming its dotted path (and, with
+    ``line_of``, the line ``line_of(key)`` of the file it stands on)."""
     allowed = set(known)
     for k in table:
         if k not in allowed:
             raise error(f"unknown key (known: {', '.join(sorted(allowed))})", source=source,
-                        key=join_key(prefix, str(k)))
+                        key=join_key(prefix, str(k)),
+                        line=None if line_of is None else line_of(str(k)))

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import Any
 
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import is_finite_number, load_toml
+from exo_codmp.userfiles import check_keys, finite_float, is_finite_number, load_toml
 from sim_bench.faults import FaultSpec
 from sim_bench.firmware import FirmwareParams
 from sim_bench.plant import PlantParams
@@ -134,9 +134,8 @@ class Scenario:
                                 key="scenario.name")
         for key, value in (("duration_s", self.duration_s), ("dt_s", self.dt_s),
                            ("physics_dt_s", self.physics_dt_s)):
-            if not (math.isfinite(value) and value > 0):
-                raise ScenarioError(f"must be > 0, got {value!r}", source=src,
-                                    key=f"scenario.{key}")
+            finite_float(value, f"scenario.{key}", source=src, error=ScenarioError, lo=0.0,
+                         lo_open=True)
         if not 1e-5 <= self.physics_dt_s <= 2e-3:
             raise ScenarioError("must be in [1e-5, 2e-3] s", source=src,
                                 key="scenario.physics_dt_s")
@@ -199,19 +198,12 @@ def _table(data: Any, src: str | None, key: str) -> dict[str, Any]:
 
 
 def _number(value: Any, src: str | None, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _err(f"must be a number, got {type(value).__name__}", src, key)
-    if not is_finite_number(value):
-        raise _err("must be finite", src, key)
-    return float(value)
+    return finite_float(value, key, source=src, error=ScenarioError)
 
 
 def _unknown(table: Mapping[str, Any], allowed: set[str] | tuple[str, ...], src: str | None,
              prefix: str) -> None:
-    for key in table:
-        if key not in allowed:
-            raise _err(f"unknown key (allowed: {', '.join(sorted(allowed))})", src,
-                       f"{prefix}.{key}" if prefix else key)
+    check_keys(table, allowed, source=src, prefix=prefix, error=ScenarioError)
 
 
 def _dataclass_from(cls: type, table: Any, src: str | None, prefix: str) -> Any:

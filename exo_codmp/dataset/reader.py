@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -33,7 +34,7 @@ from exo_codmp.dataset.model import (
     RawTrial,
     TrialEntry,
 )
-from exo_codmp.userfiles import decode_text, parse_toml, read_bytes
+from exo_codmp.userfiles import check_keys, decode_text, parse_toml, read_bytes
 
 if TYPE_CHECKING:
     from exo_codmp.dataset.model import ProcessedTrial
@@ -122,9 +123,8 @@ def validate_document(
     if isinstance(ver, bool) or not any(ver == v and type(ver) is type(v) for v in VERSIONS):
         raise top_err(FormatError, f"unknown format version {ver!r} (this reader knows "
                       f"versions {' and '.join(str(v) for v in VERSIONS)})", "version")
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise top_err(FormatError, f"unknown key (known: {', '.join(sorted(TOP_KEYS))})", k)
+    check_keys(doc, TOP_KEYS, source=source, error=FormatError,
+               line_of=lambda k: _top_line(text, k) if text else None)
     name = doc.get("name")
     if not isinstance(name, str) or not name.strip():
         raise top_err(FormatError, f"name must be a non-empty string, got {name!r}", "name")
@@ -217,11 +217,8 @@ def _entries(doc: Mapping[str, Any], table: str, allowed: set[str], source: str,
     for i, entry in enumerate(raw, start=1):
         if not isinstance(entry, dict):
             raise FormatError("must be a table", source=source, key=f"{table}[{i}]")
-        for k in entry:
-            if k not in allowed:
-                raise FormatError(f"unknown key (known: {', '.join(sorted(allowed))})",
-                                  source=source, key=f"{table}[{i}].{k}",
-                                  line=_toml_line(text, table, i, k))
+        check_keys(entry, allowed, source=source, prefix=f"{table}[{i}]", error=FormatError,
+                   line_of=functools.partial(_toml_line, text, table, i))
         out.append(dict(entry))
     return out
 

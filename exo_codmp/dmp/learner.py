@@ -48,7 +48,7 @@ from exo_codmp.dmp.ilc import PhaseILC, bin_interp, fill_bins, phase_bin
 from exo_codmp.dmp.periodic import TWO_PI, PeriodicDMP, discretize
 from exo_codmp.dmp.rls import FullRLS, PerBasisRLS
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import finite_float
+from exo_codmp.userfiles import check_keys, finite_float, load_toml
 
 __all__ = [
     "CoDMPLearner",
@@ -237,10 +237,7 @@ class LearnerConfig:
     @classmethod
     def from_mapping(cls, d: Mapping[str, Any], *, source: str | None = None) -> LearnerConfig:
         """Build from a mapping (e.g. a TOML table); ``variant`` selects the base defaults."""
-        known = {f.name for f in fields(cls)}
-        for k in d:
-            if k not in known:
-                raise DMPInputError("unknown key", source=source, key=str(k))
+        check_keys(d, (f.name for f in fields(cls)), source=source, error=DMPInputError)
         kw = dict(d)
         if isinstance(kw.get("force_lags_s"), list):
             kw["force_lags_s"] = tuple(kw["force_lags_s"])
@@ -257,14 +254,7 @@ class LearnerConfig:
     @classmethod
     def from_toml(cls, path: str | os.PathLike[str], table: str | None = None) -> LearnerConfig:
         """Read a config from a TOML file (optionally from ``[table]``)."""
-        from exo_codmp.userfiles import load_toml
-
-        data = load_toml(path, error=DMPInputError)
-        if table is not None:
-            sub = data.get(table)
-            if not isinstance(sub, dict):
-                raise DMPInputError("missing table", source=str(path), key=table)
-            data = sub
+        data = load_toml(path, error=DMPInputError, table=table)
         return cls.from_mapping(data, source=str(path))
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import exo_codmp
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import is_finite_number, load_toml
+from exo_codmp.userfiles import check_keys, finite_float, finite_int, is_finite_number, load_toml
 
 __all__ = [
     "ACTUATOR_SCHEMA",
@@ -344,20 +344,12 @@ class _Table:
         return v
 
     def integer(self, key: str) -> int:
-        v = self._get(key, True)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ProfileError(f"must be an integer, got {type(v).__name__}",
-                               source=self.source, key=self._key(key))
-        return v
+        return finite_int(self._get(key, True), self._key(key), source=self.source,
+                          error=ProfileError)
 
     def number(self, key: str) -> float:
-        v = self._get(key, True)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ProfileError(f"must be a number, got {type(v).__name__}",
-                               source=self.source, key=self._key(key))
-        if not is_finite_number(v):
-            raise ProfileError("must be finite", source=self.source, key=self._key(key))
-        return float(v)
+        return finite_float(self._get(key, True), self._key(key), source=self.source,
+                            error=ProfileError)
 
     def pair(self, key: str, required: bool = True) -> tuple[float, float] | None:
         v = self._get(key, required)
@@ -420,9 +412,8 @@ class _Table:
         return [_Table(x, self.source, f"{self._key(key)}[{i}]") for i, x in enumerate(v)]
 
     def done(self) -> None:
-        extra = sorted(set(self.data) - self.seen)
-        if extra:
-            raise ProfileError("unknown key", source=self.source, key=self._key(extra[0]))
+        check_keys(self.data, self.seen, source=self.source, prefix=self.prefix,
+                   error=ProfileError)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
