@@ -17,7 +17,7 @@ from typing import Any
 
 import exo_codmp
 from exo_codmp.errors import InputError
-from exo_codmp.userfiles import check_keys, finite_float, finite_int, is_finite_number, load_toml
+from exo_codmp.userfiles import check_keys, finite_float, finite_int, load_toml
 
 __all__ = [
     "ACTUATOR_SCHEMA",
@@ -355,14 +355,11 @@ class _Table:
         v = self._get(key, required)
         if v is None:
             return None
-        if (not isinstance(v, list) or len(v) != 2
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
+        if not isinstance(v, list) or len(v) != 2:
             raise ProfileError("must be a list of two numbers [min, max]",
                                source=self.source, key=self._key(key))
-        if not all(is_finite_number(x) for x in v):
-            raise ProfileError("range must be finite",
-                               source=self.source, key=self._key(key))
-        rng = (float(v[0]), float(v[1]))
+        rng = (finite_float(v[0], self._key(key), source=self.source, error=ProfileError),
+               finite_float(v[1], self._key(key), source=self.source, error=ProfileError))
         _check_range(rng, self.source, self._key(key))
         return rng
 
