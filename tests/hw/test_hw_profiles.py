@@ -120,7 +120,7 @@ ACTUATOR_CORPUS = [
     ("wrong_type_bool", _set("ids.command_extended", 0), "ids.command_extended",
      "true or false"),
     ("wrong_type_range", _set("command.kp_range", [0, "500"]), "command.kp_range",
-     "two numbers"),
+     "must be a finite number, got str"),
     ("inverted_range", _set("command.p_range_rad", [12.5, -12.5]), "command.p_range_rad",
      "inverted"),
     ("empty_range", _set("command.kd_range", [5.0, 5.0]), "command.kd_range", "inverted"),
