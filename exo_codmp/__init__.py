@@ -1,13 +1,11 @@
 """exo_codmp: Co-DMP reference generation and torque-limited control for knee exoskeletons.
 
-Layers (lower never imports higher):
-
-- ``exo_codmp.dmp``, ``exo_codmp.signals``: pure math and signal processing (numpy/scipy);
-- ``exo_codmp.model``, ``exo_codmp.control``, ``exo_codmp.safety``: leg model (Pinocchio),
-  tracking QP (OSQP) and the safety state machine; no CAN;
-- ``exo_codmp.hw``: CAN profiles, codecs and drivers (python-can); knows nothing of DMPs;
-- ``exo_codmp.runtime``: the 1 kHz loop that wires them, the only reader of the wall clock;
-- ``exo_codmp.cli``: a thin shell over runtime and offline fitting.
+Fits Co-DMP models offline from three-legged walking datasets (``dataset``, ``signals``,
+``dmp``, ``evaluation``), and runs them on a powered knee exoskeleton at 1 kHz (``runtime``
+wiring ``model``, ``control``, ``safety`` and the CAN layer ``hw``); ``cli`` is the
+``exo-codmp`` command. Lower layers never import higher ones: math and signals know nothing
+of CAN, ``hw`` nothing of DMPs, only ``runtime`` reads the wall clock. Start with README.md
+and docs/README.md.
 """
 
 from __future__ import annotations

@@ -1,20 +1,11 @@
 """The ``exo-codmp`` command line: a thin shell over the library.
 
-Sub-commands live one per module (each exposes ``register(subparsers)`` which adds its
-parser and sets ``func``); other installed packages (the virtual bench) contribute more
-through the ``exo_codmp.cli`` entry-point group, so this package never imports them.
-
-Exit status: one table for every command, :class:`exo_codmp.cli.exit_codes.ExitCode` (0 done,
-1 the command failed, 2 a user mistake printed as one line on stderr without a traceback, 3
-enable failed / nothing answered, 4 a fault latched, 5 a check failed, 130/143 stopped cleanly
-on SIGINT/SIGTERM); README.md and docs/runtime.md show it.
-
-Any other exception is a bug (ours, or a foreign error nobody turned into an
-:class:`~exo_codmp.errors.InputError`): it is printed as ONE line naming its type, its message
-and the innermost place it was raised (``exo-codmp: internal error: KeyError: 'x' (at
-exo_codmp/foo.py:12 in bar) ...``) with exit status 1; it is not hidden, but a user sees one
-line rather than a traceback. ``EXO_CODMP_DEBUG=1`` in the environment shows the full
-traceback instead (the exception propagates).
+One sub-command per module, each with ``register(subparsers)``; other installed packages (the
+virtual bench) add theirs through the ``exo_codmp.cli`` entry-point group. Every command
+shares one exit-status table (:class:`exo_codmp.cli.exit_codes.ExitCode`): a user's mistake
+is one line on stderr and status 2, an unexpected exception one line naming it and status 1
+(``EXO_CODMP_DEBUG=1`` shows the traceback). Start at :func:`main`; README.md lists the
+commands.
 """
 
 from __future__ import annotations

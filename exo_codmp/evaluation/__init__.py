@@ -1,26 +1,8 @@
-"""The paper's evaluation (Section IV, Table II): Co-DMP with learning vs the baseline.
+"""The paper's evaluation (Section IV, Table II): Co-DMP with learning against the baseline.
 
-Public API
-----------
-::
-
-    EvalConfig(cycles=5, method="paper", Q=None, L=None, c=None, causal_force=True)
-    evaluate_dataset(ds, config=None, *, label=None) -> EvaluationResult
-        .rows -> list[ResultRow]; .trials -> list[TrialEvaluation]; .to_json() -> dict
-    ResultRow(pair, trial, participant, role, rmse_codmp_deg, rmse_baseline_deg, cycles_used)
-    scored_cycles(cycles, n) -> cycles 2..n+1 (1-based): the first has no prediction
-    rmse_over_cycles(y, y_hat, cycles, mask=None) -> float | ndarray (G,) for y_hat (G, N)
-    causal_sagittal_force(ds, processed_trial) -> ndarray | None   # Eq. 1 + causal 10 Hz
-    write_evaluation(result, ds, out, *, plots=True) -> Path   # atomic folder, see outputs
-    load_model(path) -> FittedModel            # model.json written by ``exo-codmp fit``
-    load_participant_model(path) -> (header, PeriodicDMP, PhaseILC | None)
-    parse_range("a:b:step", name) -> ndarray   # InputError naming --name
-    run_sweep(dataset, Q, L, c, *, cycles=5, method="paper", jobs=1, clock=None,
-              progress=None, out=None) -> SweepResult   # .best(), .mean_rmse, .rmse
-
-The protocol (which cycles, causality, which regression for the baseline) is documented in
-:mod:`exo_codmp.evaluation.protocol` and ``docs/fitting.md``. matplotlib is imported only when
-plots are written.
+Scores fitted models on a dataset cycle by cycle and writes the result folder (and the
+``model.json`` the exoskeleton runs). Start with :func:`evaluate_dataset`;
+``docs/fitting.md`` and ``docs/outputs.md`` describe the procedure and the files.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The public API promised in exo_codmp/dmp/__init__.py, and the quick-start example."""
+"""The public API of exo_codmp.dmp (its __all__), and the quick-start example."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ import exo_codmp.dmp as dmp_pkg
 
 def test_dmp_public_names_exist_and_are_documented() -> None:
     assert exo_codmp.PeriodicDMP is dmp_pkg.PeriodicDMP
-    doc = dmp_pkg.__doc__ or ""
-    for name in dmp_pkg.__all__:
+    for name in dmp_pkg.__all__:  # each public name documents itself (not the package)
         assert hasattr(dmp_pkg, name), name
-        if name not in ("DMPInputError", "knee_like", "PreparedTrial"):
-            assert name in doc, f"{name} is not documented in exo_codmp/dmp/__init__.py"
+        obj = getattr(dmp_pkg, name)
+        if callable(obj):
+            assert inspect.getdoc(obj), f"{name} has no docstring"
     sig = inspect.signature(dmp_pkg.PeriodicDMP.fit)
     assert list(sig.parameters) == ["self", "t_s", "y", "period_s", "method", "check_whole"]
     assert sig.parameters["check_whole"].kind is inspect.Parameter.KEYWORD_ONLY
