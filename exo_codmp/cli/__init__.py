@@ -38,6 +38,7 @@ BUILTIN_COMMANDS: tuple[str, ...] = (
     "exo_codmp.cli.inspect",
     "exo_codmp.cli.fit",
     "exo_codmp.cli.sweep",
+    "exo_codmp.cli.model",
     "exo_codmp.cli.can",
     "exo_codmp.cli.run",
     "exo_codmp.cli.guard",
