@@ -1,7 +1,10 @@
-"""``exo-codmp sim actuator|rig|leg``: emulated devices on a CAN bus for any CAN client.
+"""``exo-codmp sim actuator|sensors|rig|leg``: emulated devices on a CAN bus for any CAN client.
 
 - ``sim actuator``: one emulated MIT-mode actuator (a profile name or file) driving an
   unloaded output (rotor + gearbox inertia, friction) or a pendulum, in real time.
+- ``sim sensors``: the exoskeleton's own sensors alone (cuff torque, foot insole, thigh IMU)
+  for a walker with no exoskeleton attached, in real time; with ``sim actuator`` the devices
+  ``exo-codmp run`` needs, each in its own process as on the hardware.
 - ``sim rig``: a recorded or synthetic three-legged trial streamed as the rig's sensors.
 - ``sim leg``: the whole bench (plant, walker, actuator, sensors, faults) of a scenario in real
   time, for a controller in another process (``exo-codmp bench --bus udp_multicast``).
@@ -12,8 +15,10 @@ to ``lo`` (``sim_bench.netns``).
 
 Exit status (:mod:`exo_codmp.cli.exit_codes`): 0 ran to ``--duration`` (the scenario's or the
 trial's end); 130/143 stopped cleanly on SIGINT/SIGTERM; 2 a bad argument. The last line names
-the outcome. ``sim actuator`` and ``sim leg`` ask for SCHED_FIFO (priority 40, below the
-controller's 50) and freeze the garbage collector, as the bench's own device process does:
+the outcome. ``sim actuator``, ``sim sensors`` and ``sim leg`` print one line once they are on
+the bus (``sim leg on udp_multicast 239.74.163.7: running ...``), ask for SCHED_FIFO (priority
+40, below the controller's 50) and freeze the garbage collector, as the bench's own device
+process does:
 an emulated device stands in for hardware with its own processor, and on a loaded machine a
 normal-priority emulator is starved for tens of ms, which the controller rightly reads as
 stale devices (measured: ``benchmarks/startup.py``). Tried, never required.
@@ -35,7 +40,7 @@ from typing import Any
 from exo_codmp.cli.exit_codes import ExitCode, finish, signal_exit_code
 from exo_codmp.errors import InputError
 
-__all__ = ["register", "run_actuator", "run_leg", "run_rig"]
+__all__ = ["register", "run_actuator", "run_leg", "run_rig", "run_sensors"]
 
 #: SCHED_FIFO priority the emulators ask for (tried, never required): below the controller's
 #: default 50, above every normal process, so a loaded machine does not starve the emulated
@@ -69,6 +74,37 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     _firmware_timeout_arg(a)
     a.set_defaults(func=run_actuator)
 
+    s = sub.add_parser(
+        "sensors", help="the exoskeleton's sensors alone: cuff torque, foot insole, thigh IMU",
+        description="Stream the exoskeleton's own sensors in real time, as a walker with no "
+        "exoskeleton attached would make them: the thigh IMU and the foot insole follow the "
+        "bench's walker at --cadence, the cuff torque sensor reads --interaction-torque "
+        "(no wearer pushes against the exoskeleton). With sim actuator in another process "
+        "these are the devices exo-codmp run needs, each its own process as on the hardware; "
+        "sim leg instead emulates the whole coupled leg.")
+    _bus_args(s)
+    s.add_argument("--interaction", default="interaction_torque", metavar="PROFILE",
+                   help="cuff torque sensor profile name or .toml path (default "
+                   "interaction_torque)")
+    s.add_argument("--foot", default="foot_insole", metavar="PROFILE",
+                   help="foot insole profile name or .toml path (default foot_insole)")
+    s.add_argument("--imu", default="thigh_imu", metavar="PROFILE",
+                   help="thigh IMU profile name or .toml path (default thigh_imu)")
+    s.add_argument("--cadence", type=float, default=None, metavar="HZ", dest="cadence_hz",
+                   help="gait cycles per second of the walker (default "
+                   f"{_default_cadence_hz():g} Hz, the bench's)")
+    s.add_argument("--interaction-torque", type=float, default=0.0, metavar="NM",
+                   dest="interaction_nm",
+                   help="what the cuff torque sensor reads, in N m (default 0: no wearer)")
+    s.add_argument("--no-noise", dest="noise", action="store_false",
+                   help="exact values (default: the bench's sensor noise, e.g. 0.05 N m on "
+                   "the cuff torque)")
+    s.add_argument("--seed", type=int, default=1,
+                   help="seed of the sensor noise (default 1)")
+    s.add_argument("--duration", type=float, default=None, dest="duration_s", metavar="S",
+                   help="seconds to run (default: until SIGINT/SIGTERM)")
+    s.set_defaults(func=run_sensors)
+
     r = sub.add_parser("rig", help="stream a three-legged trial as the rig's sensors",
                        description="Stream a dataset trial (exo_codmp.dataset format) as the "
                        "rig's load cell, IMU yaw, knee encoders and smart shoes.")
@@ -95,6 +131,18 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    "their monotonic times) to FILE as JSON")
     _firmware_timeout_arg(g)
     g.set_defaults(func=run_leg)
+
+
+def _default_cadence_hz() -> float:
+    from sim_bench.walker import WalkerParams
+
+    return WalkerParams().cadence_hz
+
+
+def _on_bus(command: str, args: argparse.Namespace, what: str) -> None:
+    """The one line saying the emulator is on the bus (a rehearsal waits for it)."""
+    print(f"{command} on {args.interface} {args.channel}: running {what}", file=sys.stderr,
+          flush=True)
 
 
 def _firmware_timeout_arg(p: argparse.ArgumentParser) -> None:
@@ -195,6 +243,8 @@ def run_actuator(args: argparse.Namespace) -> int:
     own: dict[tuple[int, bytes], int] = {}
     try:
         with _Stop() as stop, _device_priority() as rt:
+            _on_bus("sim actuator", args, f"{profile.name} id {emu.motor_id} (firmware timeout "
+                    f"{_timeout_text(emu.command_timeout_s)}), Ctrl-C to stop")
             t0 = clock.now()
             next_tick = t0 + tick
             while not stop.stop:
@@ -227,6 +277,80 @@ def run_actuator(args: argparse.Namespace) -> int:
           f"{c.replies} replies, {c.timeouts} watchdog timeouts (firmware timeout "
           f"{_timeout_text(emu.command_timeout_s)})", file=sys.stderr)
     return stop.finish("sim actuator", f"{clock.now() - t0:.1f} s{_rt_note(rt)}")
+
+
+def run_sensors(args: argparse.Namespace) -> int:
+    from exo_codmp.hw.profiles import load_sensor_profile
+    from exo_codmp.runtime.clock import MonotonicClock
+    from sim_bench.bench import SENSOR_NOISE
+    from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator
+    from sim_bench.transports import open_bench_bus
+    from sim_bench.walker import Walker, WalkerParams
+
+    _check_duration(args.duration_s)
+    tau = args.interaction_nm
+    if not math.isfinite(tau):
+        raise InputError(f"must be a finite number of N m, got {tau!r}",
+                         key="--interaction-torque")
+    cadence = _default_cadence_hz() if args.cadence_hz is None else args.cadence_hz
+    if not (math.isfinite(cadence) and 0.2 <= cadence <= 3.0):
+        raise InputError(f"must be in [0.2, 3] Hz, got {cadence!r}", key="--cadence")
+    # the walker alone: no exoskeleton pushes on it, so it does not adapt
+    walker = Walker(WalkerParams(cadence_hz=cadence, adapt=False))
+    sensors: list[tuple[SensorEmulator, list[tuple[str, str]]]] = []
+    for k, (role, name) in enumerate((("interaction", args.interaction), ("foot", args.foot),
+                                      ("imu", args.imu))):
+        prof = load_sensor_profile(name)
+        noise = ({sg.name: SENSOR_NOISE.get(sg.name, 0.0) for sg in prof.signals}
+                 if args.noise else None)
+        emu = SensorEmulator(prof, role, noise_std=noise, seed=args.seed, stream=100 + k)
+        missing = [n for n in emu.signal_names if n not in SIGNAL_SOURCES]
+        if missing:
+            raise InputError(f"sensor profile {prof.name!r} has signal {missing[0]!r} the "
+                             "emulator cannot make", key=f"--{role}")
+        sensors.append((emu, [(n, SIGNAL_SOURCES[n]) for n in emu.signal_names]))
+    bus = open_bench_bus(args.interface, args.channel, lockstep=False)
+    clock = MonotonicClock()
+    dt = 1e-3
+    k = 0
+    frames = 0
+    try:
+        with _Stop() as stop, _device_priority() as rt:
+            _on_bus("sim sensors", args, f"{', '.join(e.profile.name for e, _ in sensors)} "
+                    f"at {cadence:g} strides/s, cuff torque {tau:g} N m, Ctrl-C to stop")
+            t0 = clock.now()
+            while not stop.stop:
+                t = k * dt
+                if args.duration_s is not None and t >= args.duration_s:
+                    break
+                clock.sleep_until(t0 + t)
+                truth = _walker_truth(walker, tau)
+                for emu, sources in sensors:
+                    if emu.due(t):
+                        flags = [f for f in ("heel_contact", "toe_contact")
+                                 if truth[f] > 0.5] if emu.role == "foot" else []
+                        bus.send(emu.frame({n: truth[key] for n, key in sources}, t,
+                                           flags=flags))
+                        frames += 1
+                walker.advance(dt, t + dt, tau)
+                k += 1
+    finally:
+        bus.shutdown()
+    print(f"sim sensors: {frames} frames in {k * dt:.3f} s, {walker.state.cycles} gait cycles",
+          file=sys.stderr)
+    return stop.finish("sim sensors", f"{k * dt:.1f} s{_rt_note(rt)}")
+
+
+def _walker_truth(walker: Any, interaction_nm: float) -> dict[str, float]:
+    """What the sensors encode (``sim_bench.sensors.SIGNAL_SOURCES`` keys) for a walker with
+    no exoskeleton: its hip, its foot load split into heel and toe as the bench splits it."""
+    hip_rad, hip_rate_rad_s, _ = walker.hip()
+    heel, toe, stance, load = walker.foot_truth()
+    heel_share = 0.5 if heel and toe else 1.0 if heel else 0.0
+    return {"interaction_nm": interaction_nm, "hip_rad": hip_rad,
+            "hip_rate_rad_s": hip_rate_rad_s, "heel_force_n": load * heel_share,
+            "toe_force_n": load * (1.0 - heel_share) if stance else 0.0,
+            "heel_contact": float(heel), "toe_contact": float(toe)}
 
 
 def run_rig(args: argparse.Namespace) -> int:
@@ -265,8 +389,9 @@ def run_leg(args: argparse.Namespace) -> int:
     with Bench(sc, channel=args.channel, interface=args.interface, lockstep=False) as bench, \
             _Stop() as stop, _device_priority() as rt:
         clock = MonotonicClock()
-        t0 = clock.now()
         n = round((args.duration_s or sc.duration_s) / bench.dt_s)
+        _on_bus("sim leg", args, f"{sc.name} for {n * bench.dt_s:g} s, Ctrl-C to stop")
+        t0 = clock.now()
         # the emulator's own stalls: a gap between two steps longer than STALL_S is a time
         # its devices sent nothing (what a controller must see as stale)
         stalls: list[tuple[float, float]] = []
