@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.listen) and 0.0 < args.listen <= 3600.0):
         raise InputError(f"must be a number of seconds in (0, 3600], got {args.listen}",
                          key="--listen")
-    cfg = load_runtime_config(args.config)
+    cfg = _urdf_beside_config(load_runtime_config(args.config))
     warning = firmware_timeout_warning(cfg)  # InputError when the config does not state it
     if warning is not None:
         print(warning, file=sys.stderr)
@@ -162,6 +162,32 @@ def run(args: argparse.Namespace) -> int:
         code = ExitCode.FAILURE
         detail = f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines"
     return finish("run", code, detail, stopped=True)
+
+
+#: What a second SIGINT/SIGTERM during the stop sequence prints (the first prints
+#: :func:`stop_signal_line`): the fade is skipped.
+SECOND_SIGNAL_LINE = ("second signal: fade skipped: zero torque now, then exit motor mode "
+                      "until acknowledged")
+
+
+def stop_signal_line(fade_out_s: float) -> str:
+    """What the first SIGINT/SIGTERM prints (after the signal's name)."""
+    return (f"the torque limit fades to 0 over {fade_out_s:g} s, then exit motor mode "
+            "(Ctrl-C again: zero torque at once)")
+
+
+def _urdf_beside_config(cfg: Any) -> Any:
+    """``[model] urdf`` given relative: against the config file's folder, as the docs say of
+    every relative model path (``load_runtime_config`` resolves ``reference.model`` only; this
+    belongs there, and is a no-op once it does it)."""
+    import dataclasses
+    from pathlib import Path
+
+    urdf = cfg.model.urdf
+    if urdf is None or cfg.source is None or Path(urdf).expanduser().is_absolute():
+        return cfg
+    path = (Path(cfg.source).parent / Path(urdf).expanduser()).resolve()
+    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, urdf=str(path)))
 
 
 def _start_guardian(cfg: Any, config_path: str) -> Any:
@@ -239,10 +265,22 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
                   f"{len(ctl.faults)}   ", end="", file=sys.stderr, flush=True)
 
     stop_info: dict[str, Any] = {}
+    fade_s = float(cfg.safety.fade_out_s)
+
+    def second_signal() -> bool:
+        """The stop sequence's abort: a second SIGINT/SIGTERM skips the fade (said once)."""
+        if loop.signals_received <= 1:
+            return False
+        if not stop_info.get("fade_skipped"):
+            stop_info["fade_skipped"] = True
+            print(f"\n{SECOND_SIGNAL_LINE}", file=sys.stderr, flush=True)
+        return True
 
     def on_stop(reason: str) -> None:
-        stop_info.update(ctl.stop_sequence(clock, period,
-                                           abort=lambda: loop.signals_received > 1))
+        if reason.startswith("signal "):
+            print(f"\n{reason[7:]}: stopping: {stop_signal_line(fade_s)}", file=sys.stderr,
+                  flush=True)
+        stop_info.update(ctl.stop_sequence(clock, period, abort=second_signal))
         stop_info["reason"] = reason
 
     # receive and decode the frames that arrive while the loop waits, so the tick's own poll
@@ -273,7 +311,8 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
     summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
                "realtime": res.realtime.to_dict()}
     lat = res.stats["tick_latency_us"]
-    print(f"stopped ({stop_info.get('reason')}): {res.stats['ticks']} ticks, "
+    skipped = "; fade skipped (second signal)" if stop_info.get("fade_skipped") else ""
+    print(f"stopped ({stop_info.get('reason')}{skipped}): {res.stats['ticks']} ticks, "
           f"{res.stats['deadline_misses']} deadline misses, latency median/p99/max "
           f"{lat['median']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} µs; faults: "
           f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
