@@ -50,6 +50,12 @@ _SIM_RT_PRIORITY = 40
 STALL_S = 5e-3
 _PENDULUM_MASS_KG = 2.0
 _PENDULUM_LENGTH_M = 0.3
+#: The pendulum load's extension end stop (rad; a spring-damper of these N m/rad, N m s/rad),
+#: as an exoskeleton's hard stop: released at the stop's side of its swing (the stop sequence's
+#: fade-out) a free pendulum would swing past the safety's range of motion (-0.15 rad).
+_END_STOP_RAD = -0.05
+_END_STOP_NM_RAD = 1000.0
+_END_STOP_NMS_RAD = 10.0
 
 
 def register(subparsers: argparse._SubParsersAction[Any]) -> None:
@@ -68,7 +74,8 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     a.add_argument("--motor-id", type=int, default=None, help="CAN motor id (profile default)")
     a.add_argument("--load", choices=("none", "pendulum"), default="none",
                    help="unloaded output (rotor+gearbox inertia, friction) or a "
-                   f"{_PENDULUM_MASS_KG:g} kg, {_PENDULUM_LENGTH_M:g} m pendulum")
+                   f"{_PENDULUM_MASS_KG:g} kg, {_PENDULUM_LENGTH_M:g} m pendulum hanging at 0 rad "
+                   f"with an extension end stop at {_END_STOP_RAD:g} rad")
     a.add_argument("--duration", type=float, default=None, dest="duration_s",
                    help="seconds to run (default: until SIGINT/SIGTERM)")
     _firmware_timeout_arg(a)
@@ -266,8 +273,7 @@ def run_actuator(args: argparse.Namespace) -> int:
                     for _ in range(sub):
                         load = 0.0
                         if args.load == "pendulum":
-                            load = -_PENDULUM_MASS_KG * 9.81 * _PENDULUM_LENGTH_M * math.sin(
-                                emu.theta_rad)
+                            load = _pendulum_torque(emu.theta_rad, emu.omega_rad_s)
                         emu.step(tick / sub, load)
                     next_tick += tick
     finally:
@@ -277,6 +283,15 @@ def run_actuator(args: argparse.Namespace) -> int:
           f"{c.replies} replies, {c.timeouts} watchdog timeouts (firmware timeout "
           f"{_timeout_text(emu.command_timeout_s)})", file=sys.stderr)
     return stop.finish("sim actuator", f"{clock.now() - t0:.1f} s{_rt_note(rt)}")
+
+
+def _pendulum_torque(theta_rad: float, omega_rad_s: float) -> float:
+    """The pendulum load's torque on the output (N m): gravity, and the end stop's."""
+    tau = -_PENDULUM_MASS_KG * 9.81 * _PENDULUM_LENGTH_M * math.sin(theta_rad)
+    if theta_rad < _END_STOP_RAD:
+        tau -= _END_STOP_NM_RAD * (theta_rad - _END_STOP_RAD) + _END_STOP_NMS_RAD * min(
+            omega_rad_s, 0.0)
+    return tau
 
 
 def run_sensors(args: argparse.Namespace) -> int:
