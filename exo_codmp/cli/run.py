@@ -176,6 +176,21 @@ def stop_signal_line(fade_out_s: float) -> str:
             "(Ctrl-C again: zero torque at once)")
 
 
+def _hold_signals(received: list[int]) -> dict[int, Any]:
+    """SIGINT/SIGTERM after the loop (its stop sequence done, the motor off) only append to
+    ``received`` while the session's recording and summary are finished, rather than cut
+    them short with a KeyboardInterrupt. Returns the handlers to put back."""
+    import signal
+
+    old: dict[int, Any] = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[signum] = signal.signal(signum, lambda n, f: received.append(n))
+        except ValueError:  # not the main thread: nothing to hold
+            pass
+    return old
+
+
 def _urdf_beside_config(cfg: Any) -> Any:
     """``[model] urdf`` given relative: against the config file's folder, as the docs say of
     every relative model path (``load_runtime_config`` resolves ``reference.model`` only; this
@@ -297,35 +312,48 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
         old = signal.signal(signal.SIGUSR1, lambda s, f: reset_requested.set())
     t0 = clock.now()
     finished = False
+    late: list[int] = []  # signals after the stop sequence (the loop's handlers are gone)
+    held: dict[int, Any] = {}
     try:
         ctl.start(t0)
         res = loop.run(duration_s=args.duration)
         finished = True
     finally:
+        held = _hold_signals(late)
         if old is not None:
             signal.signal(signal.SIGUSR1, old)
         print("", file=sys.stderr)
         ctl.close()
         if session is not None and not finished:
             session.stream.close()  # the rows so far stay on disk, the entry "recording"
-    summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
-               "realtime": res.realtime.to_dict()}
-    lat = res.stats["tick_latency_us"]
-    skipped = "; fade skipped (second signal)" if stop_info.get("fade_skipped") else ""
-    print(f"stopped ({stop_info.get('reason')}{skipped}): {res.stats['ticks']} ticks, "
-          f"{res.stats['deadline_misses']} deadline misses, latency median/p99/max "
-          f"{lat['median']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} µs; faults: "
-          f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
-          f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
-          file=sys.stderr)
-    if session is not None and record is not None:
-        rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
-        finish_claimed_session(record)  # a clean stop: the folder is now run's output
-        print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
-    code, detail = session_exit(
-        stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
-        faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
-    if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
-        return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
-                                 f"{guard_exited[0]}); the session stopped"
-    return code, detail
+        if not finished:  # an exception propagates: nothing more to finish
+            for signum, handler in held.items():
+                signal.signal(signum, handler)
+    try:
+        summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
+                   "realtime": res.realtime.to_dict()}
+        lat = res.stats["tick_latency_us"]
+        skipped = "; fade skipped (second signal)" if stop_info.get("fade_skipped") else ""
+        print(f"stopped ({stop_info.get('reason')}{skipped}): {res.stats['ticks']} ticks, "
+              f"{res.stats['deadline_misses']} deadline misses, latency median/p99/max "
+              f"{lat['median']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} µs; faults: "
+              f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
+              f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
+              file=sys.stderr)
+        if session is not None and record is not None:
+            rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
+            finish_claimed_session(record)  # a clean stop: the folder is now run's output
+            print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
+        code, detail = session_exit(
+            stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
+            faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
+        if late:
+            print(f"{signal.Signals(late[0]).name} again after the stop sequence: the motor was "
+                  "already off; the recording was finished first", file=sys.stderr)
+        if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
+            return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
+                                     f"{guard_exited[0]}); the session stopped"
+        return code, detail
+    finally:
+        for signum, handler in held.items():
+            signal.signal(signum, handler)
