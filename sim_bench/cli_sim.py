@@ -60,7 +60,7 @@ _END_STOP_NMS_RAD = 10.0
 
 def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     p = subparsers.add_parser(
-        "sim", help="emulated actuator, rig sensors or the whole bench on a CAN bus",
+        "sim", help="emulated actuator, exo sensors, rig sensors or the whole bench on a CAN bus",
         description="Put emulated devices on a CAN bus (python-can interfaces virtual, "
         "udp_multicast inside a private network namespace only, socketcan).")
     sub = p.add_subparsers(dest="sim_command", metavar="DEVICE")

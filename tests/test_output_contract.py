@@ -115,11 +115,15 @@ COMMANDS: dict[str, tuple[str, Argv]] = {
                                           "0.2", "--record", o]),
     "can decode --out": ("file", lambda o, w: ["can", "decode", str(w["log"]), "--profile",
                                                "ak80-9_mit_v2", "--out", o]),
+    "model urdf --out": ("file", lambda o, w: ["model", "urdf", "--exo-only", "--thigh-length",
+                                               "0.43", "--link-mass", "1.2", "--link-com",
+                                               "0.15", "--link-inertia", "0.012", "--out", o]),
 }
 #: Written in place as they record (a crash keeps what was recorded, docs/dataset-format.md).
 STREAMED = {"bench --record", "run --record"}
 CHEAP = ["fit --out", "sweep --out", "synth", "record --out", "bench --record",
-         "bench --can-log", "run --record", "can decode --out"]  # demo: see the slow tests
+         "bench --can-log", "run --record", "can decode --out",
+         "model urdf --out"]  # demo: see the slow tests
 
 
 def _name(cmd: str, base: str = "out") -> str:

@@ -52,12 +52,20 @@ def rehearsal_blocks(text: str) -> dict[str, list[str]]:
             for m in _BLOCK.finditer(text)}
 
 
-def _argv(line: str, leg_seed: int | None) -> list[str]:
+#: For a measurement over seeds and scenarios (never in the test): ``--leg-seed``,
+#: ``--leg-scenario`` change the documented ``sim leg`` line.
+LEG_CHANGES: dict[str, str] = {}
+
+
+def _argv(line: str) -> list[str]:
     words = shlex.split(line.removesuffix("&").strip())
     assert words[0] == "exo-codmp", line
     argv = [sys.executable, "-m", "exo_codmp", *words[1:]]
-    if leg_seed is not None and words[1:3] == ["sim", "leg"]:
-        argv += ["--seed", str(leg_seed)]  # for a measurement over seeds, never in the test
+    if words[1:3] == ["sim", "leg"]:
+        if "scenario" in LEG_CHANGES:
+            argv[argv.index("leg") + 1] = LEG_CHANGES["scenario"]
+        if "seed" in LEG_CHANGES:
+            argv += ["--seed", LEG_CHANGES["seed"]]
     return argv
 
 
@@ -114,15 +122,14 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else ""
 
 
-def one_attempt(lines: list[str], work: Path, walk_s: float, leg_seed: int | None
-                ) -> dict[str, Any]:
+def one_attempt(lines: list[str], work: Path, walk_s: float) -> dict[str, Any]:
     work.mkdir(parents=True)
     (work / "docs").symlink_to(REPO / "docs")
     out: dict[str, Any] = {"background": [], "steps": []}
     background: list[tuple[subprocess.Popen[Any], Path, list[str]]] = []
     try:
         for k, line in enumerate(lines):
-            argv = _argv(line, leg_seed)
+            argv = _argv(line)
             log = work / f"step{k}.err"
             if line.endswith("&"):
                 with open(log, "w") as err:
@@ -198,7 +205,8 @@ def main() -> int:
     ap.add_argument("--workdir", required=True)
     ap.add_argument("--walk-s", type=float, default=30.0)
     ap.add_argument("--attempts", type=int, default=3)
-    ap.add_argument("--leg-seed", type=int, default=None)
+    ap.add_argument("--leg-seed", default=None)
+    ap.add_argument("--leg-scenario", default=None)
     args = ap.parse_args()
     from exo_codmp.hw.bus import in_private_netns
 
@@ -206,10 +214,13 @@ def main() -> int:
         print(json.dumps({"error": "not in a loopback-only network namespace"}))
         return 3
     lines = rehearsal_blocks((REPO / "docs/deploying.md").read_text())[args.block]
+    if args.leg_seed is not None:
+        LEG_CHANGES["seed"] = args.leg_seed
+    if args.leg_scenario is not None:
+        LEG_CHANGES["scenario"] = args.leg_scenario
     attempts = []
     for k in range(args.attempts):
-        attempts.append(one_attempt(lines, Path(args.workdir) / f"attempt{k}", args.walk_s,
-                                    args.leg_seed))
+        attempts.append(one_attempt(lines, Path(args.workdir) / f"attempt{k}", args.walk_s))
         if not _machine_stall(attempts[-1]):
             break
     print(json.dumps({"lines": lines, "attempts": attempts,

@@ -298,6 +298,7 @@ def _rehearse(tmp_path: Path, block: str, walk_s: float, attempts: int) -> dict[
                         timeout=attempts * (walk_s + 240))
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
+    print(f"{block}: {len(out['attempts'])} attempt(s), load {out['load']}")
     for k, att in enumerate(out["attempts"][:-1]):  # retried: only for the machine's stalls
         last = att["steps"][-1]["last_line"]
         assert "(stale_" in last or "bus guardian" in last, (k, last)
