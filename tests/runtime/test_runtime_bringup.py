@@ -10,6 +10,7 @@ from the recording ``run --record`` wrote, read with the csv module (not the pac
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import shlex
@@ -337,3 +338,60 @@ def test_bring_up_on_the_whole_leg_as_documented_tracks(tmp_path: Path) -> None:
 @pytest.mark.netns
 def test_bring_up_device_by_device_as_documented(tmp_path: Path) -> None:
     _rehearse(tmp_path, "devices", walk_s=20.0, attempts=2)
+
+
+# ------------------------------------------------------------------ sim sensors
+def _decode(profile_toml: Path, data: bytes) -> dict[str, float]:
+    """A sensor frame decoded from the profile file alone (not the package's codec)."""
+    prof = tomllib.loads(profile_toml.read_text())
+    order = "little" if prof["frame"]["byte_order"] == "little_endian" else "big"
+    out = {}
+    for sg in prof["signals"]:
+        a = sg["start_byte"]
+        raw = int.from_bytes(data[a:a + sg["bits"] // 8], order, signed=sg.get("signed", False))
+        out[sg["name"]] = raw * sg.get("scale", 1.0) + sg.get("offset", 0.0)
+    return out
+
+
+@pytest.mark.slow
+def test_sim_sensors_streams_the_three_exo_sensors(repo_root: Path) -> None:
+    import can
+
+    torque = 2.5  # (0 N m, the default, in the device-by-device rehearsal)
+
+    profiles = {name: repo_root / "hw/can_profiles" / f"{name}.toml"
+                for name in ("interaction_torque", "foot_insole", "thigh_imu")}
+    ids = {tomllib.loads(p.read_text())["frame"]["arbitration_id"]: name
+           for name, p in profiles.items()}
+    ch = f"bringup_sensors_{torque}"
+    result: dict[str, int] = {}
+    frames: list[can.Message] = []
+    with can.Bus(interface="virtual", channel=ch) as bus:
+        th = threading.Thread(target=lambda: result.update(rc=main([
+            "sim", "sensors", "--interface", "virtual", "--channel", ch, "--no-noise",
+            "--interaction-torque", str(torque), "--duration", "1.5"])), daemon=True)
+        th.start()
+        while th.is_alive() or bus.recv(timeout=0) is not None:
+            msg = bus.recv(timeout=0.05)
+            if msg is not None:
+                frames.append(msg)
+        th.join()
+    assert result["rc"] == 0
+    by = {name: [_decode(profiles[name], bytes(m.data)) for m in frames
+                 if m.arbitration_id == pid] for pid, name in ids.items()}
+    # the profiles' rates (1000, 500, 500 frames/s) over 1.5 s, a loaded machine skipping some
+    assert 1200 <= len(by["interaction_torque"]) <= 1501
+    assert 600 <= len(by["foot_insole"]) <= 751 and 600 <= len(by["thigh_imu"]) <= 751
+    assert {round(v["torque_nm"], 3) for v in by["interaction_torque"]} == {torque}
+    hip = [v["hip_angle_rad"] for v in by["thigh_imu"]]
+    assert -0.6 < min(hip) < 0.0 < max(hip) < 0.8  # a walking thigh swings both ways
+    bits = next(sg["bits"] for sg in tomllib.loads(profiles["thigh_imu"].read_text())["signals"]
+                if sg["name"] == "counter")
+    counters = [int(v["counter"]) for v in by["thigh_imu"]]
+    assert {(b - a) % (1 << bits) for a, b in itertools.pairwise(counters)} == {1}
+    # the foot: contact bits that change during 1.35 gait cycles, force only in stance
+    status = [int(v["status"]) for v in by["foot_insole"]]
+    assert len(set(status)) >= 3
+    for v in by["foot_insole"]:
+        if int(v["status"]) == 0:
+            assert v["heel_force_n"] == 0.0
