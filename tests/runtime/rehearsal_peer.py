@@ -184,8 +184,9 @@ def one_attempt(lines: list[str], work: Path, walk_s: float) -> dict[str, Any]:
                 proc.kill()
                 rc = proc.wait()
             text = _text(log)
-            out["background"].append({"argv": argv[3:], "rc": rc,
-                                      "lines": [ln for ln in text.splitlines() if ln][-3:]})
+            lines = [ln for ln in text.splitlines() if ln]
+            out["background"].append({"argv": argv[3:], "rc": rc, "lines": lines[-3:],
+                                      "first_line": lines[0] if lines else ""})
     return out
 
 

@@ -324,7 +324,14 @@ def _rehearse(tmp_path: Path, block: str, walk_s: float, attempts: int) -> dict[
 def test_bring_up_on_the_whole_leg_as_documented_tracks(tmp_path: Path) -> None:
     """Item 3's figures: the example config against sim leg nominal, 30 s of walking."""
     out = _rehearse(tmp_path, "leg", walk_s=30.0, attempts=3)
-    fig = out["attempts"][-1]["steps"][-1]["figures"]
+    # the lines the prose quotes are the ones the commands print
+    prose = " ".join(_doc(Path(__file__).resolve().parents[2]).split())
+    att = out["attempts"][-1]
+    quoted = [att["background"][0]["first_line"], att["steps"][0]["last_line"],
+              att["steps"][1]["last_line"], att["steps"][1]["stop_lines"][0].split(" ...")[0]]
+    for line in quoted:
+        assert f"`{line}" in prose or line[:60] in prose, line
+    fig = att["steps"][-1]["figures"]
     print(json.dumps(fig))
     assert fig["session_s"] >= 30.0 and fig["active_s"] >= 27.0, fig
     assert fig["tracking_rmse_deg"] <= 2.0, fig
