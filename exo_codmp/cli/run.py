@@ -177,7 +177,7 @@ def stop_signal_line(fade_out_s: float) -> str:
 
 
 def _hold_signals(received: list[int]) -> dict[int, Any]:
-    """SIGINT/SIGTERM after the loop (its stop sequence done, the motor off) only append to
+    """SIGINT/SIGTERM after the loop (its stop sequence done) only append to
     ``received`` while the session's recording and summary are finished, rather than cut
     them short with a KeyboardInterrupt. Returns the handlers to put back."""
     import signal
@@ -348,8 +348,8 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
             stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
             faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
         if late:
-            print(f"{signal.Signals(late[0]).name} again after the stop sequence: the motor was "
-                  "already off; the recording was finished first", file=sys.stderr)
+            print(f"{signal.Signals(late[0]).name} again after the stop sequence had ended: "
+                  "held until the summary and the recording were written", file=sys.stderr)
         if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
             return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
                                      f"{guard_exited[0]}); the session stopped"
