@@ -199,9 +199,14 @@ def _urdf_beside_config(cfg: Any) -> Any:
     from pathlib import Path
 
     urdf = cfg.model.urdf
-    if urdf is None or cfg.source is None or Path(urdf).expanduser().is_absolute():
+    if urdf is None or cfg.source is None:
         return cfg
-    path = (Path(cfg.source).parent / Path(urdf).expanduser()).resolve()
+    path = Path(urdf).expanduser()
+    if not path.is_absolute():
+        path = (Path(cfg.source).parent / path).resolve()
+    if not path.is_file():
+        raise InputError(f"no such URDF file {urdf!r} (a relative path is relative to this "
+                         "file's folder)", source=cfg.source, key="model.urdf")
     return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, urdf=str(path)))
 
 

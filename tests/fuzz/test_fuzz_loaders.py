@@ -97,6 +97,7 @@ def _runtime_doc() -> dict[str, Any]:
     doc["realtime"] = False
     doc["bus"] = {"interface": "virtual", "channel": "fuzz_config"}
     doc["reference"]["model"] = str(MODEL)
+    doc["model"]["urdf"] = str(REPO / "docs" / "examples" / "exo_only.urdf")
     return doc
 
 

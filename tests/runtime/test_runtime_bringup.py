@@ -402,3 +402,15 @@ def test_sim_sensors_streams_the_three_exo_sensors(repo_root: Path) -> None:
     for v in by["foot_insole"]:
         if int(v["status"]) == 0:
             assert v["heel_force_n"] == 0.0
+
+
+def test_a_missing_urdf_is_one_line_naming_the_config_and_key(
+        repo_root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = (repo_root / "docs/examples/exo-emulator.toml").read_text()
+    text = text.replace('"../../sim_bench/default_model.json"',
+                        json.dumps(str(repo_root / "sim_bench/default_model.json")))
+    cfg = tmp_path / "exo.toml"
+    cfg.write_text(text)  # exo_only.urdf is not beside this copy
+    assert main(["run", "--config", str(cfg), "--check", "--listen", "0.01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(cfg) in err[0] and "model.urdf" in err[0], err
