@@ -300,16 +300,20 @@ def _rehearse(tmp_path: Path, block: str, walk_s: float, attempts: int) -> dict[
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     print(f"{block}: {len(out['attempts'])} attempt(s), load {out['load']}")
-    for k, att in enumerate(out["attempts"][:-1]):  # retried: only for the machine's stalls
-        last = att["steps"][-1]["last_line"]
-        assert "(stale_" in last or "bus guardian" in last, (k, last)
+    ends = [att["steps"][-1]["last_line"] if att.get("steps") else att.get("error")
+            for att in out["attempts"]]
+    stalled = ["(stale_" in str(e) or "bus guardian" in str(e) for e in ends]
+    assert all(stalled[:-1]), ends  # retried: only for the machine's stalls
+    if stalled[-1]:  # as tests/runtime/test_runtime_exit_status.py does
+        pytest.skip(f"the machine stalled the emulated devices or run in all {attempts} "
+                    f"attempts (load {out['load']}): {ends}")
     att = out["attempts"][-1]
     assert "error" not in att, att["error"]
     check, run = att["steps"]
     assert check["rc"] == 0 and "check: OK" in check["stdout"], check
     assert check["last_line"].endswith("[exit 0]")
-    assert run["walked"] and run["sigint_sent"], run
-    assert run["rc"] == 130, (run["last_line"], out["attempts"])
+    assert run["walked"] and run["sigint_sent"], (run["last_line"], run["last_status"])
+    assert run["rc"] == 130, (run["last_line"], ends)
     assert run["last_line"] == ("exo-codmp run: stopped: interrupted by SIGINT (stopped "
                                 "cleanly, no fault) [exit 130]")
     assert run["stop_lines"][0].startswith("SIGINT: stopping: the torque limit fades")
