@@ -51,17 +51,6 @@ _UNIT = re.compile(
     r"((?<!')\bs\b|\bms\b|seconds?\b|\bHz\b|\bHZ\b|bit/s|\bN\b|\bN m\b|N·m|\bdeg\b|\bDEG|\brad\b|"
     r"\bm\b|\bM\b|\bkg\b|%|fraction|FRACTION|scale|SCALE|ratio|gain)")
 
-#: Problems the walk finds in sim_bench/cli_bench.py, which another helper is rewriting in
-#: the same wave (told to state defaults and units with no backticks). Listed here ONLY to
-#: keep this branch green until that rewrite is merged; the lead empties this set then.
-#: Each entry is (command path, option, rule).
-KNOWN_CLI_BENCH: frozenset[tuple[str, str, str]] = frozenset({
-    ("exo-codmp bench", "--duration", "help does not state the default"),
-    ("exo-codmp bench", "--seed", "help does not state the default"),
-    ("exo-codmp bench", "--can-log", "help does not state the default"),
-    ("exo-codmp bench", "--record", "help does not state the default"),
-})
-
 
 @dataclass
 class Walk:
@@ -164,10 +153,8 @@ def test_every_command_and_option_explains_itself(walk: Walk) -> None:
     # the tree is the real one: the built-in commands and the bench's entry point are there
     assert {"exo-codmp fit", "exo-codmp can decode", "exo-codmp sim leg",
             "exo-codmp bench", "exo-codmp demo"} <= set(walk.commands)
-    problems = [p for p in walk.problems if p not in KNOWN_CLI_BENCH]
+    problems = walk.problems
     assert not problems, "\n".join(f"{c} {o}: {r}" for c, o, r in problems)
-    stale = KNOWN_CLI_BENCH - set(walk.problems)
-    assert not stale, f"fixed in cli_bench.py, remove from KNOWN_CLI_BENCH: {sorted(stale)}"
     print(f"\nchecked {len(walk.commands)} commands and {len(walk.options)} options")
 
 

@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.listen) and 0.0 < args.listen <= 3600.0):
         raise InputError(f"must be a number of seconds in (0, 3600], got {args.listen}",
                          key="--listen")
-    cfg = load_runtime_config(args.config)
+    cfg = _urdf_beside_config(load_runtime_config(args.config))
     warning = firmware_timeout_warning(cfg)  # InputError when the config does not state it
     if warning is not None:
         print(warning, file=sys.stderr)
@@ -171,6 +171,52 @@ def run(args: argparse.Namespace) -> int:
         code = ExitCode.FAILURE
         detail = f"the bus guardian (pid {guard.pid}) {what}: see its 'guard:' lines"
     return finish("run", code, detail, stopped=True)
+
+
+#: What a second SIGINT/SIGTERM during the stop sequence prints (the first prints
+#: :func:`stop_signal_line`): the fade is skipped.
+SECOND_SIGNAL_LINE = ("second signal: fade skipped: zero torque now, then exit motor mode "
+                      "until acknowledged")
+
+
+def stop_signal_line(fade_out_s: float) -> str:
+    """What the first SIGINT/SIGTERM prints (after the signal's name)."""
+    return (f"the torque limit fades to 0 over {fade_out_s:g} s, then exit motor mode "
+            "(Ctrl-C again: zero torque at once)")
+
+
+def _hold_signals(received: list[int]) -> dict[int, Any]:
+    """SIGINT/SIGTERM after the loop (its stop sequence done) only append to
+    ``received`` while the session's recording and summary are finished, rather than cut
+    them short with a KeyboardInterrupt. Returns the handlers to put back."""
+    import signal
+
+    old: dict[int, Any] = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[signum] = signal.signal(signum, lambda n, f: received.append(n))
+        except ValueError:  # not the main thread: nothing to hold
+            pass
+    return old
+
+
+def _urdf_beside_config(cfg: Any) -> Any:
+    """``[model] urdf`` given relative: against the config file's folder, as the docs say of
+    every relative model path (``load_runtime_config`` resolves ``reference.model`` only; this
+    belongs there, and is a no-op once it does it)."""
+    import dataclasses
+    from pathlib import Path
+
+    urdf = cfg.model.urdf
+    if urdf is None or cfg.source is None:
+        return cfg
+    path = Path(urdf).expanduser()
+    if not path.is_absolute():
+        path = (Path(cfg.source).parent / path).resolve()
+    if not path.is_file():
+        raise InputError(f"no such URDF file {urdf!r} (a relative path is relative to this "
+                         "file's folder)", source=cfg.source, key="model.urdf")
+    return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, urdf=str(path)))
 
 
 def _start_guardian(cfg: Any, config_path: str) -> Any:
@@ -248,10 +294,22 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
                   f"{len(ctl.faults)}   ", end="", file=sys.stderr, flush=True)
 
     stop_info: dict[str, Any] = {}
+    fade_s = float(cfg.safety.fade_out_s)
+
+    def second_signal() -> bool:
+        """The stop sequence's abort: a second SIGINT/SIGTERM skips the fade (said once)."""
+        if loop.signals_received <= 1:
+            return False
+        if not stop_info.get("fade_skipped"):
+            stop_info["fade_skipped"] = True
+            print(f"\n{SECOND_SIGNAL_LINE}", file=sys.stderr, flush=True)
+        return True
 
     def on_stop(reason: str) -> None:
-        stop_info.update(ctl.stop_sequence(clock, period,
-                                           abort=lambda: loop.signals_received > 1))
+        if reason.startswith("signal "):
+            print(f"\n{reason[7:]}: stopping: {stop_signal_line(fade_s)}", file=sys.stderr,
+                  flush=True)
+        stop_info.update(ctl.stop_sequence(clock, period, abort=second_signal))
         stop_info["reason"] = reason
 
     # receive and decode the frames that arrive while the loop waits, so the tick's own poll
@@ -268,34 +326,48 @@ def _drive(args: argparse.Namespace, cfg: Any, guard: Any, record: Any
         old = signal.signal(signal.SIGUSR1, lambda s, f: reset_requested.set())
     t0 = clock.now()
     finished = False
+    late: list[int] = []  # signals after the stop sequence (the loop's handlers are gone)
+    held: dict[int, Any] = {}
     try:
         ctl.start(t0)
         res = loop.run(duration_s=args.duration)
         finished = True
     finally:
+        held = _hold_signals(late)
         if old is not None:
             signal.signal(signal.SIGUSR1, old)
         print("", file=sys.stderr)
         ctl.close()
         if session is not None and not finished:
             session.stream.close()  # the rows so far stay on disk, the entry "recording"
-    summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
-               "realtime": res.realtime.to_dict()}
-    lat = res.stats["tick_latency_us"]
-    print(f"stopped ({stop_info.get('reason')}): {res.stats['ticks']} ticks, "
-          f"{res.stats['deadline_misses']} deadline misses, latency median/p99/max "
-          f"{lat['median']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} µs; faults: "
-          f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
-          f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
-          file=sys.stderr)
-    if session is not None and record is not None:
-        rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
-        finish_claimed_session(record)  # a clean stop: the folder is now run's output
-        print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
-    code, detail = session_exit(
-        stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
-        faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
-    if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
-        return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
-                                 f"{guard_exited[0]}); the session stopped"
-    return code, detail
+        if not finished:  # an exception propagates: nothing more to finish
+            for signum, handler in held.items():
+                signal.signal(signum, handler)
+    try:
+        summary = {**ctl.summary(), "stop": stop_info, "loop": res.stats,
+                   "realtime": res.realtime.to_dict()}
+        lat = res.stats["tick_latency_us"]
+        skipped = "; fade skipped (second signal)" if stop_info.get("fade_skipped") else ""
+        print(f"stopped ({stop_info.get('reason')}{skipped}): {res.stats['ticks']} ticks, "
+              f"{res.stats['deadline_misses']} deadline misses, latency median/p99/max "
+              f"{lat['median']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} µs; faults: "
+              f"{', '.join(f['reason'] for f in summary['faults_detected']) or 'none'}; "
+              f"motor mode exit acknowledged: {stop_info.get('exit_acknowledged')}",
+              file=sys.stderr)
+        if session is not None and record is not None:
+            rows = session.finish(str(stop_info.get("reason", res.stop_reason)), summary)
+            finish_claimed_session(record)  # a clean stop: the folder is now run's output
+            print(f"wrote {args.record} ({rows} samples)", file=sys.stderr)
+        code, detail = session_exit(
+            stop_reason=stop_info.get("reason", res.stop_reason), enable_failed=ctl.enable_failed,
+            faults=[(f.reason, f.t_s) for f in ctl.faults], t0_s=t0)
+        if late:
+            print(f"{signal.Signals(late[0]).name} again after the stop sequence had ended: "
+                  "held until the summary and the recording were written", file=sys.stderr)
+        if guard_exited and code == ExitCode.OK:  # stopped early because the guardian went away
+            return ExitCode.FAILURE, f"the bus guardian exited during the session (status " \
+                                     f"{guard_exited[0]}); the session stopped"
+        return code, detail
+    finally:
+        for signum, handler in held.items():
+            signal.signal(signum, handler)
