@@ -39,10 +39,11 @@ from numpy.typing import NDArray
 
 from exo_codmp.dmp._validate import DMPInputError, as_finite_1d, check_uniform
 from exo_codmp.dmp.force_coupling import (
+    CouplingPool,
     CouplingState,
     LearnedCoupling,
     force_features,
-    learned_coupling,
+    learned_coupling_pair,
 )
 from exo_codmp.dmp.ilc import PhaseILC, bin_interp, fill_bins, phase_bin
 from exo_codmp.dmp.periodic import TWO_PI, PeriodicDMP, discretize
@@ -134,6 +135,22 @@ class LearnerConfig:
         system, ``f_goal - alpha c1 C - (tau c1 + c2) C_dot`` (Eqs. 11-12 solved for f), so
         the weights learn the gait without the coupling's share (grid-dependent, but linear:
         computed as a correction vectorised over the grid).
+    force_model : "ilc" | "learned"
+        "ilc": the fixed-gain coupling of Eqs. 15-17 (paper); "learned": the learned, gated
+        compliance coupling of :mod:`exo_codmp.dmp.force_coupling` (improved).
+    force_ridge, force_memory_cycles, force_prior : float
+        Learned coupling: ridge toward 0 (cycles of data), memory of its statistics (gait
+        cycles), strength of the prior toward the other participants' pooled gain (cycles).
+    force_gate : bool
+        Apply the learned coupling only once it has helped on held-out blocks.
+    force_phase_coupling : bool
+        Add the entrainment features (measured not to pay; off).
+    force_lags_s : tuple of float
+        Time constants of the force low-passes (the knee's lag) [s].
+    force_blocks : int
+        Refits (held-out blocks) per gait cycle.
+    force_gate_cycles : float
+        How many cycles of held-out blocks the gate judges.
     """
 
     variant: str = "paper"
@@ -166,11 +183,14 @@ class LearnerConfig:
     rls_psi_min: float = 0.0
     rls_p_max: float | None = None
     force_model: str = "ilc"
-    force_ridge: float = 1.0
-    force_memory_cycles: float = 4.0
+    force_ridge: float = 0.3
+    force_memory_cycles: float = 10.0
     force_gate: bool = True
-    force_phase_coupling: bool = True
-    force_lags_s: tuple[float, ...] = (0.03, 0.1, 0.3)
+    force_phase_coupling: bool = False
+    force_lags_s: tuple[float, ...] = (0.03, 0.1)
+    force_blocks: int = 8
+    force_prior: float = 1.0
+    force_gate_cycles: float = 32.0
 
     def __post_init__(self) -> None:
         for name, choices in _CHOICES.items():
@@ -185,12 +205,13 @@ class LearnerConfig:
         for name in ("ff_bound", "c_bound"):
             if getattr(self, name) is not None:
                 _num(getattr(self, name), name, lo=0.0, strict=True)
-        for name in ("n_basis", "n_bins", "tau_cycles"):
+        for name in ("n_basis", "n_bins", "tau_cycles", "force_blocks"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise DMPInputError(f"must be an integer >= 1, got {v!r}", key=name)
         _num(self.rls_psi_min, "rls_psi_min", lo=0.0)
-        for name in ("rls_p_max", "force_ridge", "force_memory_cycles"):
+        _num(self.force_prior, "force_prior", lo=0.0)
+        for name in ("rls_p_max", "force_ridge", "force_memory_cycles", "force_gate_cycles"):
             if getattr(self, name) is not None:
                 _num(getattr(self, name), name, lo=0.0, strict=True)
         lags = self.force_lags_s
@@ -297,6 +318,9 @@ class CoDMPPrediction:
     dmp2: PeriodicDMP | None
     ilc: PhaseILC | None = None
     coupling_states: tuple[CouplingState | None, CouplingState | None] = (None, None)
+    #: the pooled held-out record of the learned coupling after this trial (for the next
+    #: trial's :class:`~exo_codmp.dmp.force_coupling.CouplingPool`)
+    coupling_record: tuple[float, ...] = ()
 
 
 @dataclass
@@ -592,6 +616,8 @@ class CoDMPLearner:
         self._last_uncoupled: list[FloatArray] | None = None
         self._states_in: list[CouplingState | None] | None = None
         self._states_out: list[CouplingState | None] = [None, None]
+        self._pool_in: CouplingPool | None = None
+        self._record_out: tuple[float, ...] = ()
 
     def prepare(
         self,
@@ -708,26 +734,37 @@ class CoDMPLearner:
 
     def learned(self, prep: PreparedTrial, *,
                 states: Sequence[CouplingState | None] | None = None,
-                ) -> list[LearnedCoupling | None]:
-        """The learned, gated force coupling of each participant (``force_model="learned"``,
-        :mod:`exo_codmp.dmp.force_coupling`); None for a participant without output or a
-        trial without force."""
+                pool: CouplingPool | None = None,
+                ) -> tuple[list[LearnedCoupling | None], tuple[float, ...]]:
+        """The learned, gated force coupling of both participants (``force_model=
+        "learned"``, :mod:`exo_codmp.dmp.force_coupling`) and the pooled held-out record
+        after the trial; None for a participant without output or a trial without force."""
         cfg = prep.config
-        out: list[LearnedCoupling | None] = []
         if prep.ys is None or prep.cycles is None or not prep.has_force:
-            return [None, None]
+            return [None, None], (() if pool is None else pool.held_out_gains)
         force = -prep.e
         sts = list(states) if states is not None else [None, None]
+        if pool is not None:
+            f_scale = pool.force_scale_n
+        elif any(st is not None for st in sts):
+            f_scale = next(st.force_scale_n for st in sts if st is not None)
+        else:  # the first trial: the force's RMS over the first cycle (both partners alike)
+            s0, e0 = prep.cycles[0][0] if prep.cycles[0] else prep.cycles[1][0]
+            f_scale = float(np.sqrt(np.mean(force[s0:e0] ** 2)))
+            f_scale = f_scale if f_scale > 1e-6 else 1.0
         shadow = replace(cfg, coupled_target=False)
-        for part, y, cyc, st in zip(prep.parts, prep.ys, prep.cycles, sts, strict=True):
+        feats: list[FloatArray | None] = []
+        names: tuple[str, ...] = ()
+        for sign, part, y, cyc in zip((1.0, -1.0), prep.parts, prep.ys, prep.cycles,
+                                      strict=True):
             if part.n0 < 0:
-                out.append(None)
+                feats.append(None)
                 continue
-            raw, names, f_scale = force_features(
+            # C21 = -C12: each partner's features carry its sign, so the gains share theirs
+            raw, names = force_features(
                 y, part.y_dmp, force, part.phase, cyc, prep.dt, lags_s=cfg.force_lags_s,
-                phase_coupling=cfg.force_phase_coupling,
-                force_scale_n=None if st is None else st.force_scale_n)
-            feats = np.zeros_like(raw)
+                force_scale_n=f_scale, sign=sign, phase_coupling=cfg.force_phase_coupling)
+            fe = np.zeros_like(raw)
             for j in range(raw.shape[1]):
                 # what the uncoupled learner would learn of this feature (it is linear in its
                 # input): only the rest is information it does not already have
@@ -737,17 +774,19 @@ class CoDMPLearner:
                                                   check_whole=False).y_dmp
                 except InputError:  # a feature constant over the first cycle
                     learnt = np.zeros_like(col)
-                feats[:, j] = col - np.where(np.isfinite(learnt), learnt, 0.0)
-            out.append(learned_coupling(
-                y, part.y_dmp, feats, names, cyc, part.out_mask, ridge=cfg.force_ridge,
-                memory_cycles=cfg.force_memory_cycles, force_scale_n=f_scale,
-                gate=cfg.force_gate, state=st))
-        return out
+                fe[:, j] = col - np.where(np.isfinite(learnt), learnt, 0.0)
+            feats.append(fe)
+        return learned_coupling_pair(
+            list(prep.ys), [p.y_dmp for p in prep.parts], feats, names, prep.cycles,
+            [p.out_mask for p in prep.parts], ridge=cfg.force_ridge,
+            memory_cycles=cfg.force_memory_cycles, prior=cfg.force_prior,
+            blocks=cfg.force_blocks, gate_cycles=cfg.force_gate_cycles, force_scale_n=f_scale,
+            gate=cfg.force_gate, states=sts, pool=pool)
 
     def _integrate_learned(self, prep: PreparedTrial, ng: int,
                            ) -> tuple[FloatArray, FloatArray, FloatArray,
                                       list[tuple[float, float]]]:
-        lc = self.learned(prep, states=self._states_in)
+        lc, self._record_out = self.learned(prep, states=self._states_in, pool=self._pool_in)
         self._states_out = [None if r is None else r.state for r in lc]
         outs: list[FloatArray] = []
         ends: list[tuple[float, float]] = []
@@ -861,14 +900,21 @@ class CoDMPLearner:
     def run(self, t_s: Any, y1: Any, y2: Any, force: Any,
             cycles1: Sequence[tuple[int, int]], cycles2: Sequence[tuple[int, int]],
             *, coupling_states: Sequence[CouplingState | None] | None = None,
+            coupling_pool: CouplingPool | None = None,
             ) -> CoDMPPrediction:
         """Run Algorithm 1 on one trial with the config's (Q, L, c); outputs (N,).
 
         ``coupling_states``: what each participant's learned coupling (``force_model=
-        "learned"``) learned in earlier trials; the result's ``coupling_states`` carry on."""
+        "learned"``) learned in earlier trials; ``coupling_pool``: what the other
+        participants of earlier trials learned and the pooled held-out record. The result's
+        ``coupling_states`` and ``coupling_record`` carry on."""
         cfg = self.config
+        if coupling_pool is not None and not isinstance(coupling_pool, CouplingPool):
+            raise DMPInputError("must be a CouplingPool or None", key="coupling_pool")
         self._states_in = None if coupling_states is None else list(coupling_states)
         self._states_out = [None, None]
+        self._pool_in = coupling_pool
+        self._record_out = () if coupling_pool is None else coupling_pool.held_out_gains
         prep = self.prepare(t_s, y1, y2, force, cycles1, cycles2)
         self._last_uncoupled = None
         y1h, y2h, ff, ends = self._integrate(prep, cfg.Q, cfg.L, cfg.c)
@@ -878,8 +924,10 @@ class CoDMPLearner:
             ilc.feedforward = ff[0].copy()
             ilc.cycles = int(prep.errors.shape[0])
         res = self._result(prep, y1h[0], y2h[0], ilc, self._last_uncoupled)
-        res = replace(res, coupling_states=(self._states_out[0], self._states_out[1]))
+        res = replace(res, coupling_states=(self._states_out[0], self._states_out[1]),
+                      coupling_record=self._record_out)
         self._states_in = None
+        self._pool_in = None
         for dmp, (ye, ze), dw in zip((res.dmp1, res.dmp2), ends, self._last_dw, strict=True):
             if dmp is not None and math.isfinite(ye):
                 dmp.y, dmp.z = ye, ze

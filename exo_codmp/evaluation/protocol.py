@@ -27,7 +27,7 @@ For every pair, trial and participant of a dataset:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -39,7 +39,7 @@ from exo_codmp.errors import InputError
 if TYPE_CHECKING:  # pragma: no cover
     from exo_codmp.dataset import Dataset, ProcessedTrial
     from exo_codmp.dmp import LearnerConfig, PeriodicDMP, PhaseILC
-    from exo_codmp.dmp.force_coupling import CouplingState
+    from exo_codmp.dmp.force_coupling import CouplingPool, CouplingState
 
 __all__ = [
     "METHODS",
@@ -179,6 +179,7 @@ class TrialEvaluation:
     force_rms_per_cycle_n: F64
     warnings: list[str] = field(default_factory=list)
     coupling_states: tuple[CouplingState | None, CouplingState | None] = (None, None)
+    coupling_record: tuple[float, ...] = ()  #: pooled held-out record after this trial
 
 
 @dataclass
@@ -299,17 +300,20 @@ def prepare_inputs(ds: Dataset, pair: int, trial: int, config: EvalConfig) -> Tr
 
 def evaluate_trial(inputs: TrialInputs, config: EvalConfig,
                    coupling_states: Sequence[CouplingState | None] | None = None,
+                   coupling_pool: CouplingPool | None = None,
                    ) -> TrialEvaluation:
     """Co-DMP with learning and the baseline on one trial, scored per participant.
 
-    ``coupling_states``: (P1, P2) learned couplings from the participants' earlier trials."""
+    ``coupling_states``: (P1, P2) learned couplings from the participants' earlier trials;
+    ``coupling_pool``: what everybody else learned before this trial (the population)."""
     from exo_codmp.dmp import CoDMPLearner, baseline_predict
     from exo_codmp.signals import cycle_rms
 
     lc = learner_config(config)
     pred = CoDMPLearner(lc).run(inputs.t_s, inputs.y1, inputs.y2, inputs.force,
                                 inputs.cycles1, inputs.cycles2,
-                                coupling_states=coupling_states)
+                                coupling_states=coupling_states,
+                                coupling_pool=coupling_pool)
     knee = {"P1": inputs.y1, "P2": inputs.y2}
     cyc = {"P1": inputs.cycles1, "P2": inputs.cycles2}
     codmp = {"P1": np.asarray(pred.y1_hat, dtype=np.float64),
@@ -345,7 +349,7 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig,
         cycles=cyc, scored=scored,
         rows=rows, dmp={"P1": pred.dmp1, "P2": pred.dmp2}, ilc=pred.ilc,
         force_rms_per_cycle_n=frms, warnings=list(inputs.warnings),
-        coupling_states=pred.coupling_states,
+        coupling_states=pred.coupling_states, coupling_record=pred.coupling_record,
     )
 
 
@@ -363,13 +367,34 @@ def evaluate_dataset(
     # Validate every trial first so that nothing is computed for a dataset that will fail.
     inputs = [prepare_inputs(ds, p, k, cfg) for p, k in trials]
     done: list[TrialEvaluation] = []
-    learned: dict[str, CouplingState | None] = {}  # by participant id, in trial order
+    learned: dict[str, CouplingState] = {}  # by participant id, in trial order
+    record: tuple[float, ...] = ()  # the pooled held-out record of the learned coupling
     for x in inputs:
         states = [learned.get(pid) for pid in x.ids] if cfg.carry_coupling else None
-        ev = evaluate_trial(x, cfg, states)
+        pool = _coupling_pool(learned, x.ids, record) if cfg.carry_coupling else None
+        ev = evaluate_trial(x, cfg, states, pool)
         for pid, st in zip(x.ids, ev.coupling_states, strict=True):
             if st is not None:
                 learned[pid] = st
+        record = ev.coupling_record
         done.append(ev)
     return EvaluationResult(dataset=str(ds.root) if label is None else label, config=cfg,
                             trials=done)
+
+
+def _coupling_pool(learned: Mapping[str, CouplingState], ids: Sequence[str],
+                   record: tuple[float, ...]) -> CouplingPool | None:
+    """What the participants other than ``ids`` learned in earlier trials (the population
+    prior of the learned coupling), with the pooled held-out record; None before any."""
+    from exo_codmp.dmp.force_coupling import CouplingPool
+
+    if not learned:
+        return None
+    ref = next(iter(learned.values()))
+    others = [st for pid, st in learned.items()
+              if pid not in ids and st.feature_names == ref.feature_names]
+    d = len(ref.feature_names)
+    info = sum((st.info for st in others), np.zeros((d, d)))
+    moment = sum((st.moment for st in others), np.zeros(d))
+    return CouplingPool(np.asarray(info, dtype=np.float64), np.asarray(moment, dtype=np.float64),
+                        record, ref.force_scale_n, ref.feature_names, len(others))
