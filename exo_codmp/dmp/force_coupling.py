@@ -110,6 +110,10 @@ class CouplingState:
     gate: float           #: the gate at the end
     force_scale_n: float  #: the force scale of the features
     feature_names: tuple[str, ...]
+    #: (d,) the gains at the end (sign-folded: x s_p); with the low-passes' unit DC gain,
+    #: ``sum(gains) / force_scale_n`` is the knee's compliance [knee unit per N] felt as
+    #: ``s_p F`` (P1: +F, P2: -F)
+    gains: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -331,8 +335,9 @@ def learned_coupling_pair(
         runs[p].prev = None
     for p in active:
         me = runs[p]
+        me.theta = solve(p)  # with the last blocks learned
         st = CouplingState(me.A, me.b, tuple(me.own), float(gv[p][-1]), force_scale_n,
-                           tuple(names))
+                           tuple(names), me.theta.copy())
         out[p] = LearnedCoupling(gv[p] * raw[p], raw[p], gv[p], me.theta.copy(), tuple(names),
                                  st)
     return out, tuple(record)

@@ -12,13 +12,13 @@ trials. With a single pair the folds are its trials (``paper``: trials are indep
 
 Grids: ``paper``: (Q, L, c) over {0.5, 0.9, 1.0} x {0.05, 0.1, 0.5} x {0, 0.01, 0.1}
 (the paper's 0.9, 0.1, 0.1 included); ``improved``: (force_ridge, force_memory_cycles) over
-{0.3, 1, 3} x {4, 10}.
+{0.1, 0.3, 1} x {4, 10, 30} (the defaults 0.3 and 10 included).
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -37,7 +37,7 @@ def candidates(method: str) -> list[dict[str, Any]]:
         return [{"Q": q, "L": lr, "c": c} for q, lr, c in
                 itertools.product((0.5, 0.9, 1.0), (0.05, 0.1, 0.5), (0.0, 0.01, 0.1))]
     return [{"force_ridge": r, "force_memory_cycles": m}
-            for r, m in itertools.product((0.3, 1.0, 3.0), (4.0, 10.0))]
+            for r, m in itertools.product((0.1, 0.3, 1.0), (4.0, 10.0, 30.0))]
 
 
 @dataclass(frozen=True)
@@ -48,11 +48,14 @@ class TuneResult:
     folds: list[dict[str, Any]]
     held_out_rmse_deg: float
     default_held_out_rmse_deg: float
+    #: per cell, scored with its fold's choice: pair, trial, role and the three RMSEs (deg)
+    held_out_cells: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return {"chosen": self.chosen, "folds": self.folds,
                 "held_out_rmse_deg": float(self.held_out_rmse_deg),
                 "default_held_out_rmse_deg": float(self.default_held_out_rmse_deg),
+                "held_out_cells": self.held_out_cells,
                 "scheme": "leave-one-pair-out"}
 
 
@@ -61,6 +64,7 @@ def tune(ds: Dataset, config: EvalConfig) -> tuple[TuneResult, EvalConfig]:
     grid = candidates(config.method)
     base = learner_config(config)
     scores = []  # per candidate: {(pair, trial): [cell rmse]}
+    rows_of = []  # per candidate: its result rows
     keys: list[tuple[int, int]] = []
     for cand in grid:
         res = evaluate_dataset(ds, replace(config, learner=replace(base, **cand),
@@ -69,6 +73,7 @@ def tune(ds: Dataset, config: EvalConfig) -> tuple[TuneResult, EvalConfig]:
         for r in res.rows:
             cell.setdefault((r.pair, r.trial), []).append(r.rmse_codmp_deg)
         scores.append(cell)
+        rows_of.append(res.rows)
         keys = sorted(cell)
     pairs = sorted({p for p, _ in keys})
     groups = ([[k for k in keys if k[0] == p] for p in pairs] if len(pairs) > 1
@@ -81,10 +86,16 @@ def tune(ds: Dataset, config: EvalConfig) -> tuple[TuneResult, EvalConfig]:
                     if all(getattr(base, k) == v for k, v in c.items())), None)
     folds = []
     held, held_default = [], []
+    cells: list[dict[str, Any]] = []
     for g in groups:
         rest = [k for k in keys if k not in g]
         best = int(np.argmin([mean_over(i, rest) for i in range(len(grid))]))
         score = mean_over(best, g)
+        cells += [{"pair": r.pair, "trial": r.trial, "role": r.role,
+                   "rmse_codmp_deg": r.rmse_codmp_deg,
+                   "rmse_uncoupled_deg": r.rmse_uncoupled_deg,
+                   "rmse_baseline_deg": r.rmse_baseline_deg}
+                  for r in rows_of[best] if (r.pair, r.trial) in g]
         held.append(score)
         if default is not None:
             held_default.append(mean_over(default, g))
@@ -93,5 +104,5 @@ def tune(ds: Dataset, config: EvalConfig) -> tuple[TuneResult, EvalConfig]:
     best_all = int(np.argmin([mean_over(i, keys) for i in range(len(grid))]))
     chosen = grid[best_all]
     out = TuneResult(chosen, folds, float(np.mean(held)),
-                     float(np.mean(held_default)) if held_default else float("nan"))
+                     float(np.mean(held_default)) if held_default else float("nan"), cells)
     return out, replace(config, learner=replace(base, **chosen), Q=None, L=None, c=None)
