@@ -2,9 +2,10 @@
 
     python3 docs/examples/fit_ablation.py [--seed 0] [--cycles 5]
 
-Writes two synthetic datasets into a temporary folder -- the default one
-(`exo-codmp synth OUT --seed S`) and one with the paper's two failure cases
-(`--cadence-change --force-spike`) -- and evaluates, with the protocol of `exo-codmp fit`
+Writes three synthetic datasets into a temporary folder -- the default one
+(`exo-codmp synth OUT --seed S`), one with the paper's two failure cases
+(`--cadence-change --force-spike`) and one whose force is informative (`--coupling
+informative`) -- and evaluates, with the protocol of `exo-codmp fit`
 (docs/fitting.md), the paper's learner with the improvements switched on one after the other.
 Prints a Markdown table: mean and worst Co-DMP RMSE over the 12 (trial, participant) cells and
 how many cells beat the paper's baseline (LWR) and the global-regression baseline.
@@ -23,12 +24,14 @@ from exo_codmp.dataset import load_dataset
 from exo_codmp.dmp import LearnerConfig
 from exo_codmp.evaluation import EvalConfig, evaluate_dataset
 from sim_bench.synth import SynthConfig, write_synth
+from sim_bench.synth.generate import COUPLING_PRESETS
 
 STEPS = (
     ("+ global batch fit", ("regression",)),
     ("+ full-covariance RLS", ("rls", "rls_init", "memory_cycles")),
     ("+ heel-strike phase, adaptive tau", ("phase_mode", "tau_mode", "phase_hold")),
-    ("+ spike rejection", ("spike_rejection", "spike_window_s", "spike_k", "spike_floor_n")),
+    ("+ coupling-consistent RLS target", ("coupled_target",)),
+    ("+ learned, gated force coupling (no ILC)", ("force_model", "rls_psi_min", "rls_p_max")),
 )
 
 
@@ -41,7 +44,8 @@ def variants() -> dict[str, LearnerConfig]:
         cur = replace(cur, **{k: getattr(imp, k) for k in keys})
         out[name if "tau" not in name else f"{name} (tau_mode={imp.tau_mode})"] = cur
     out["= improved (all its settings)"] = imp
-    out["improved, no coupling (c = 0, Q = 0)"] = replace(imp, c=0.0, Q=0.0)
+    out["improved, no coupling (force removed)"] = replace(imp, force_model="ilc", c=0.0, Q=0.0)
+    out["improved, coupling without the gate"] = replace(imp, force_gate=False)
     return out
 
 
@@ -55,6 +59,8 @@ def main() -> int:
             f"synth --seed {args.seed}": SynthConfig(seed=args.seed),
             f"synth --seed {args.seed} --cadence-change --force-spike": SynthConfig(
                 seed=args.seed, cadence_change=True, force_spike=True),
+            f"synth --seed {args.seed} --coupling informative": SynthConfig(
+                seed=args.seed, **COUPLING_PRESETS["informative"]),
         }
         print("| dataset | learner | mean RMSE (deg) | worst (deg) | beats LWR baseline |"
               " beats global baseline |")

@@ -72,9 +72,10 @@ Algorithm 1 (``exo_codmp.dmp.learner``)::
                   tau_cycles=3, rls_phase="online", phase_hold=False, spike_rejection=False,
                   spike_window_s=1.0, spike_k=4.0, spike_floor_n=1.0, ff_bound=None,
                   c_bound=None, coupled_target=False, rls_psi_min=0.0, rls_p_max=None,
-                  force_model="ilc", force_ridge=1.0, force_memory_cycles=4.0,
-                  force_gate=True, force_phase_coupling=True,
-                  force_lags_s=(0.03, 0.1, 0.3))          # frozen, validated
+                  force_model="ilc", force_ridge=0.3, force_memory_cycles=10.0,
+                  force_gate=True, force_phase_coupling=False, force_lags_s=(0.03, 0.1),
+                  force_blocks=8, force_prior=1.0, force_gate_cycles=32.0)
+                  # frozen, validated
         LearnerConfig.paper(**overrides)      # Eqs. 2-17 as printed (the defaults above;
             # choices where the paper is silent: docs/formulation.md)
         LearnerConfig.improved(**overrides)   # regression="global", rls="full",
@@ -83,8 +84,10 @@ Algorithm 1 (``exo_codmp.dmp.learner``)::
             # force_model="learned" (exo_codmp.dmp.force_coupling)
         LearnerConfig.from_toml(path, table=None) ; LearnerConfig.from_mapping(d, source=None)
     CoDMPLearner(config: LearnerConfig | None = None)
-        .run(t_s, y1, y2, force, cycles1, cycles2, *, coupling_states=None) -> CoDMPPrediction
-            # coupling_states: (P1, P2) CouplingState from the participants' earlier trials
+        .run(t_s, y1, y2, force, cycles1, cycles2, *, coupling_states=None,
+             coupling_pool=None) -> CoDMPPrediction
+            # coupling_states: (P1, P2) CouplingState from the participants' earlier trials;
+            # coupling_pool: CouplingPool, what the other participants learned before
         .run_grid(t_s, y1, y2, force, cycles1, cycles2, Q, L, c) -> CoDMPPrediction
         .prepare(t_s, y1, y2, force, cycles1, cycles2) -> PreparedTrial   # grid-independent
         .integrate(prepared, Q, L, c) -> tuple[ndarray, ndarray]          # (n_grid, N) each
@@ -99,11 +102,14 @@ Algorithm 1 (``exo_codmp.dmp.learner``)::
                         last cycle)
         y1_dmp, y2_dmp: ndarray (N,)  the same model without coupling (C = 0)
         coupling_states: (CouplingState | None, CouplingState | None)  learned couplings
+        coupling_record: tuple[float, ...]  the pooled held-out record after the trial
         dmp1, dmp2: PeriodicDMP  the final learned models; ilc: PhaseILC | None (run() only)
         .coupling(prepared, Q, L, c) -> (C12 (n_grid, N), F_c (n_grid, n_bins))
     CouplingState (frozen dataclass, exo_codmp.dmp.force_coupling): what a participant's
         learned coupling has learned (info, moment, held_out_gains, gate, force_scale_n,
-        feature_names), carried from trial to trial
+        feature_names, gains), carried from trial to trial
+    CouplingPool (frozen dataclass): the other participants' summed info and moment, the
+        pooled held-out record, force_scale_n, feature_names, n_participants
     baseline_predict(t_s, y, cycles, method="lwr", n_basis=25, alpha=8.0, beta=2.0) -> ndarray
         # (N,): for each cycle k >= 1 a batch DMP fitted on cycle k-1 predicts cycle k
         # (rollout from that cycle's initial state, its period); NaN on cycle 0 and outside.
@@ -124,7 +130,7 @@ from __future__ import annotations
 
 from exo_codmp.dmp._validate import DMPInputError
 from exo_codmp.dmp.codmp import CoDMP
-from exo_codmp.dmp.force_coupling import CouplingState
+from exo_codmp.dmp.force_coupling import CouplingPool, CouplingState
 from exo_codmp.dmp.ilc import PhaseILC
 from exo_codmp.dmp.learner import (
     CoDMPLearner,
@@ -141,6 +147,7 @@ __all__ = [
     "CoDMP",
     "CoDMPLearner",
     "CoDMPPrediction",
+    "CouplingPool",
     "CouplingState",
     "DMPInputError",
     "DMPState",
