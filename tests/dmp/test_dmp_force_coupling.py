@@ -129,3 +129,65 @@ def test_force_coupling_does_no_harm_on_the_control(tmp_path) -> None:
 def test_force_coupling_helps_when_the_force_is_informative(tmp_path) -> None:
     c, u = _means(tmp_path, "informative", 0)
     assert c < 0.9 * u, (c, u)
+
+
+def _pair_inputs(seed: int):
+    rng = np.random.default_rng(seed)
+    n = 1200
+    cyc = [(s, s + 100) for s in range(0, n - 99, 100)]
+    feats = [rng.normal(size=(n, 2)), rng.normal(size=(n, 2))]
+    ys = [feats[p] @ np.array([0.8, 0.3]) + 0.3 * rng.normal(size=n) for p in (0, 1)]
+    mask = np.zeros(n, dtype=bool)
+    mask[100:] = True
+    yd = [np.where(mask, 0.0, np.nan) for _ in (0, 1)]
+    return ys, yd, feats, [cyc, cyc], [mask, mask]
+
+
+def _pair(ys, yd, feats, cyc, masks, **kw):
+    from exo_codmp.dmp.force_coupling import learned_coupling_pair
+
+    opts = {"ridge": 0.3, "memory_cycles": 10.0, "prior": 1.0, "blocks": 8,
+            "gate_cycles": 32.0, "force_scale_n": 1.0}
+    opts.update(kw)
+    return learned_coupling_pair(ys, yd, feats, ("a", "b"), cyc, masks, **opts)
+
+
+def test_learned_coupling_pair_is_causal_and_learns_a_shared_gain() -> None:
+    ys, yd, feats, cyc, masks = _pair_inputs(0)
+    out, record = _pair(ys, yd, feats, cyc, masks)
+    for res in out:
+        assert res is not None and res.state is not None
+        np.testing.assert_allclose(res.gains, [0.8, 0.3], atol=0.1)
+    assert len(record) > 0 and np.mean(record) > 0.5
+    for j in (150, 437, 1000):
+        for p in (0, 1):
+            y2 = [y.copy() for y in ys]
+            y2[p][j] += 50.0
+            f2 = [f.copy() for f in feats]
+            f2[p][j] += 50.0
+            for ys_, fs_, upto in ((y2, feats, j + 1), (ys, f2, j)):
+                o2, _ = _pair(ys_, yd, fs_, cyc, masks)
+                for q in (0, 1):
+                    a, b = out[q], o2[q]
+                    assert a is not None and b is not None
+                    # nothing before sample j (y: up to and including j) changes
+                    np.testing.assert_array_equal(a.coupling[:upto], b.coupling[:upto])
+
+
+def test_learned_coupling_pool_prior_and_record_carry_to_new_participants() -> None:
+    from exo_codmp.dmp.force_coupling import CouplingPool
+
+    ys, yd, feats, cyc, masks = _pair_inputs(1)
+    out, record = _pair(ys, yd, feats, cyc, masks)
+    st = out[0].state if out[0] is not None else None
+    assert st is not None
+    pool = CouplingPool(st.info, st.moment, record, 1.0, ("a", "b"), 1)
+    fresh, _ = _pair(*_pair_inputs(2), pool=pool)
+    alone, _ = _pair(*_pair_inputs(2))
+    for a, b in zip(fresh, alone, strict=True):
+        assert a is not None and b is not None
+        # with the population's evidence the gate is open from the first predicted sample;
+        # alone it is shut until held-out blocks have shown the gain (here: in cycle 1)
+        assert a.gate[100:200].min() == 1.0
+        assert b.gate[100:112].max() == 0.0 and b.gate[150:200].min() == 1.0
+        assert np.any(a.coupling[100:112] != 0.0) and not np.any(b.coupling[100:112])
