@@ -79,7 +79,8 @@ def test_learned_coupling_recovers_a_known_compliance_with_the_sign_of_each_part
         physical = sign * felt                                # deg per N of +F
         truth = -gamma if sign > 0 else gamma
         assert np.sign(physical) == np.sign(truth), (physical, truth)
-        assert abs(physical - truth) < 0.3 * gamma, (physical, truth)
+        # measured: P1 -0.0515, -0.0551, -0.0543; P2 0.0846, 0.0879, 0.0815 deg/N (seeds 0-2)
+        assert abs(physical - truth) < 0.15 * gamma, (physical, truth)
         assert st.gate == 1.0
     # and it pays: the coupled prediction is much closer than the uncoupled one
     for y, yh, yd in ((y1, pred.y1_hat, pred.y1_dmp), (y2, pred.y2_hat, pred.y2_dmp)):
