@@ -4,8 +4,8 @@ control, helps on the package generator's informative setting and does no harm o
 Seeded, not timed. The dyads of the first tests are built here from first principles (two
 phase oscillators with stride variability, a spring tie between the ankles, each knee deflected
 by a known compliance through a 60 ms lag), not by the package's generators.
-Measured on the package generator (fit protocol, seed 0): informative 1.49 vs 1.87 deg
-uncoupled (-20 %); control 1.867 vs 1.867 deg.
+Measured on the package generator (fit protocol, seed 0): informative 1.636 vs 1.869 deg
+uncoupled (-12 %); control 1.867 vs 1.867 deg.
 """
 
 from __future__ import annotations
