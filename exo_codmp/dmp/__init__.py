@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from exo_codmp.dmp._validate import DMPInputError
 from exo_codmp.dmp.codmp import CoDMP
-from exo_codmp.dmp.force_coupling import CouplingState
+from exo_codmp.dmp.force_coupling import CouplingPool, CouplingState
 from exo_codmp.dmp.ilc import PhaseILC
 from exo_codmp.dmp.learner import (
     CoDMPLearner,
@@ -28,6 +28,7 @@ __all__ = [
     "CoDMP",
     "CoDMPLearner",
     "CoDMPPrediction",
+    "CouplingPool",
     "CouplingState",
     "DMPInputError",
     "DMPState",
