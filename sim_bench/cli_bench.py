@@ -52,8 +52,7 @@ from sim_bench.bench_config import BENCH
 from sim_bench.orchestrate import check_can_log_name, run_bench, run_two_process
 from sim_bench.scoring import bench_exit
 
-# run_bench and bench_exit: also used by exo-codmp demo (sim_bench/cli_demo.py)
-__all__ = ["bench_exit", "print_summary", "register", "run", "run_bench"]
+__all__ = ["print_summary", "register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction[Any]) -> None:

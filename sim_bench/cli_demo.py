@@ -14,7 +14,7 @@
    limit), plus ``README.md`` with the figures.
 
 Exit status (:mod:`exo_codmp.cli.exit_codes`): that of the bench step
-(:func:`sim_bench.cli_bench.bench_exit`: 0 every check passed and no fault latched, 3 never
+(:func:`sim_bench.scoring.bench_exit`: 0 every check passed and no fault latched, 3 never
 enabled, 4 a fault latched, 5 a check failed); the report is written in every case. 2 a bad
 argument. The last line names the outcome.
 """
@@ -244,7 +244,9 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.output_contract import claim_output, output_dir
     from exo_codmp.runtime.recorder import session_json_text
     from sim_bench import load_scenario
-    from sim_bench.cli_bench import _jsonable, bench_exit, print_summary, run_bench
+    from sim_bench.cli_bench import _jsonable, print_summary
+    from sim_bench.orchestrate import run_bench
+    from sim_bench.scoring import bench_exit
     from sim_bench.synth import SynthConfig, write_synth
 
     if not (args.duration > 0):

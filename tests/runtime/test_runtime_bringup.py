@@ -191,7 +191,7 @@ def _two_sigints(tmp_path: Path, ch: str) -> tuple[int, list[str], list[float], 
     SIGINTs 50 ms of bench time apart, once the session is past its soft start."""
     from exo_codmp.runtime.clock import MonotonicClock
     from sim_bench import Bench, load_scenario
-    from sim_bench.cli_bench import default_model_path
+    from sim_bench.bench_config import default_model_path
 
     tmp_path.mkdir(parents=True)
     cfg = tmp_path / "exo.toml"
