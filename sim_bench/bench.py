@@ -14,13 +14,13 @@ from typing import Any, NamedTuple
 import can
 
 from exo_codmp.errors import InputError
-from exo_codmp.hw.profiles import ActuatorProfile, load_actuator_profile, load_sensor_profile
+from exo_codmp.hw.profiles import ActuatorProfile, load_actuator_profile
 from exo_codmp.runtime.clock import Clock
 from sim_bench.faults import FaultLink, FaultSpec
 from sim_bench.firmware import ActuatorEmulator
 from sim_bench.plant import G, LegPlant, cuff_torque_nm
 from sim_bench.scenario import Scenario, load_scenario
-from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator
+from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator, emulator_for
 from sim_bench.transports import LockstepBus, open_bench_bus
 from sim_bench.walker import Walker
 
@@ -95,15 +95,9 @@ class Bench:
                                           ("imu", dev.imu))):
             if not name:
                 continue
-            prof = load_sensor_profile(name)
-            noise = ({s.name: SENSOR_NOISE.get(s.name, 0.0) for s in prof.signals}
-                     if dev.sensor_noise else None)
-            emu = SensorEmulator(prof, role, noise_std=noise, seed=sc.seed, stream=100 + k)
-            missing = [s for s in emu.signal_names if s not in SIGNAL_SOURCES]
-            if missing:
-                raise InputError(f"sensor profile {name!r} has signal {missing[0]!r} the bench "
-                                 "cannot emulate", source=sc.source, key=f"devices.{role}")
-            self.sensors.append(emu)
+            self.sensors.append(emulator_for(
+                name, role, noise_std=SENSOR_NOISE if dev.sensor_noise else None,
+                seed=sc.seed, stream=100 + k, key=f"devices.{role}", source=sc.source))
         self._check_fault_targets()
         plant_params = sc.plant
         if plant_params.gear_ratio != self.actuator_profile.gear_ratio:

@@ -321,10 +321,9 @@ def _pendulum_torque(theta_rad: float, omega_rad_s: float) -> float:
 
 
 def run_sensors(args: argparse.Namespace) -> int:
-    from exo_codmp.hw.profiles import load_sensor_profile
     from exo_codmp.runtime.clock import MonotonicClock
     from sim_bench.bench import SENSOR_NOISE
-    from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator
+    from sim_bench.sensors import SIGNAL_SOURCES, SensorEmulator, emulator_for
     from sim_bench.transports import open_bench_bus
     from sim_bench.walker import Walker, WalkerParams
 
@@ -341,14 +340,8 @@ def run_sensors(args: argparse.Namespace) -> int:
     sensors: list[tuple[SensorEmulator, list[tuple[str, str]]]] = []
     for k, (role, name) in enumerate((("interaction", args.interaction), ("foot", args.foot),
                                       ("imu", args.imu))):
-        prof = load_sensor_profile(name)
-        noise = ({sg.name: SENSOR_NOISE.get(sg.name, 0.0) for sg in prof.signals}
-                 if args.noise else None)
-        emu = SensorEmulator(prof, role, noise_std=noise, seed=args.seed, stream=100 + k)
-        missing = [n for n in emu.signal_names if n not in SIGNAL_SOURCES]
-        if missing:
-            raise InputError(f"sensor profile {prof.name!r} has signal {missing[0]!r} the "
-                             "emulator cannot make", key=f"--{role}")
+        emu = emulator_for(name, role, noise_std=SENSOR_NOISE if args.noise else None,
+                           seed=args.seed, stream=100 + k, key=f"--{role}")
         sensors.append((emu, [(n, SIGNAL_SOURCES[n]) for n in emu.signal_names]))
     bus = open_bench_bus(args.interface, args.channel, lockstep=False)
     clock = MonotonicClock()

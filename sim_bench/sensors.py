@@ -33,10 +33,10 @@ import numpy as np
 
 from exo_codmp.errors import InputError
 from exo_codmp.hw.codec import COUNTER, STATUS, VALUE, SensorCodec, SignalCodec
-from exo_codmp.hw.profiles import SensorProfile
+from exo_codmp.hw.profiles import SensorProfile, load_sensor_profile
 from sim_bench.transports import message
 
-__all__ = ["FAULT_FLAGS", "SIGNAL_SOURCES", "NoiseSource", "SensorEmulator"]
+__all__ = ["FAULT_FLAGS", "SIGNAL_SOURCES", "NoiseSource", "SensorEmulator", "emulator_for"]
 
 _NONE: frozenset[str] = frozenset()
 
@@ -267,3 +267,18 @@ class SensorEmulator:
         self.frames += 1
         return message(t_s, self._arbitration_id, self._extended, False, False, None,
                        len(data), data)
+
+
+def emulator_for(name: str, role: str, *, noise_std: Mapping[str, float] | None, seed: int,
+                 stream: int, key: str, source: str | None = None) -> SensorEmulator:
+    """The emulator of sensor profile ``name`` (a bundled name or a .toml path) in ``role``
+    (the bench's and ``sim sensors``' one way to make one). Every signal of the profile must
+    be one the emulators can make (:data:`SIGNAL_SOURCES`), else ``InputError`` naming
+    ``key`` (and ``source``)."""
+    prof = load_sensor_profile(name)
+    emu = SensorEmulator(prof, role, noise_std=noise_std, seed=seed, stream=stream)
+    missing = [n for n in emu.signal_names if n not in SIGNAL_SOURCES]
+    if missing:
+        raise InputError(f"sensor profile {prof.name!r} has signal {missing[0]!r} the "
+                         "emulators cannot make", source=source, key=key)
+    return emu

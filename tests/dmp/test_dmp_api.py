@@ -2,21 +2,35 @@
 
 from __future__ import annotations
 
+import ast
 import inspect
 import subprocess
 import sys
+from pathlib import Path
 
 import exo_codmp
 import exo_codmp.dmp as dmp_pkg
 
 
-def test_dmp_public_names_exist_and_are_documented() -> None:
+def _source_docstring(repo_root: Path, obj: object) -> str | None:
+    """The docstring of ``obj``'s top-level definition in the checkout's source (the compiled
+    core's native classes and functions carry no ``__doc__`` at run time)."""
+    module = getattr(obj, "__module__", "")
+    tree = ast.parse((repo_root / (module.replace(".", "/") + ".py")).read_text())
+    for node in tree.body:
+        if isinstance(node, (ast.ClassDef, ast.FunctionDef)) and node.name == obj.__name__:
+            return ast.get_docstring(node)
+    return None
+
+
+def test_dmp_public_names_exist_and_are_documented(repo_root: Path) -> None:
     assert exo_codmp.PeriodicDMP is dmp_pkg.PeriodicDMP
     for name in dmp_pkg.__all__:  # each public name documents itself (not the package)
         assert hasattr(dmp_pkg, name), name
         obj = getattr(dmp_pkg, name)
         if callable(obj):
-            assert inspect.getdoc(obj), f"{name} has no docstring"
+            assert inspect.getdoc(obj) or _source_docstring(repo_root, obj), \
+                f"{name} has no docstring"
     sig = inspect.signature(dmp_pkg.PeriodicDMP.fit)
     assert list(sig.parameters) == ["self", "t_s", "y", "period_s", "method", "check_whole"]
     assert sig.parameters["check_whole"].kind is inspect.Parameter.KEYWORD_ONLY
