@@ -40,7 +40,7 @@ __all__ = ["FAULT_FLAGS", "SIGNAL_SOURCES", "NoiseSource", "SensorEmulator", "em
 
 _NONE: frozenset[str] = frozenset()
 
-#: Signal name -> bench truth key (the bench fills these; see ``Bench.truth_values``).
+#: Signal name -> bench truth key (the bench fills these; see ``Bench.truth``).
 SIGNAL_SOURCES: dict[str, str] = {
     "torque_nm": "interaction_nm",
     "heel_force_n": "heel_force_n",

@@ -764,5 +764,5 @@ class ExoController:
 
 
 def session_arrays(recorder: SessionRecorder) -> dict[str, np.ndarray]:
-    """The recorder's columns (for :func:`~exo_codmp.runtime.recorder.write_session`)."""
+    """The recorder's columns (the session's trial CSV, :mod:`exo_codmp.runtime.stream`)."""
     return recorder.column_dict()
