@@ -47,6 +47,8 @@ EXIT = bytes.fromhex("FFFFFFFFFFFFFFFD")
 ENTER = bytes.fromhex("FFFFFFFFFFFFFFFC")
 PERIOD_S = 1e-3
 MISSED = 3
+#: |last commanded torque| below which a kill is retried (the guardian counts <= 0.1 N m as 0)
+WEAK_KILL_NM = 0.3
 
 
 def _u2f(u: int, lo: float, hi: float) -> float:
@@ -302,6 +304,11 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
         out["zero_after_deadline_ms"] = _zero_latency_ms(obs, first_exit, t_cmd)
     elif cmds:
         out["last_command_torque_nm"] = cmds[-1][1]
+    # a kill that landed as the torque crossed zero shows nothing about what persists or
+    # what the guardian stops (the peer kills once it has seen > 1 N m, but the torque moves
+    # on before the kill lands): retried like a live trip
+    out["weak_kill"] = (mode != "clean" and not out["live_trip"]
+                        and abs(out.get("last_command_torque_nm", 0.0)) < WEAK_KILL_NM)
     if mode in ("none", "watchdog") and cmds:
         t_last = cmds[-1][0]
         # ask for the state without commanding: "enter motor mode" again [M p.48]; our own
@@ -381,7 +388,8 @@ def main() -> int:
     try:
         for k in range(attempts):  # a live trip (a stall of the controller) is not a kill
             kills.append(one_kill(obs, argv_run, work / f"run{k}.log", rng, args.mode, known))
-            done = [r for r in kills if not r["live_trip"] and "no_kill" not in r]
+            done = [r for r in kills if not r["live_trip"] and "no_kill" not in r
+                    and not r.get("weak_kill")]
             if "error" in kills[-1] or len(done) >= args.kills:
                 break
     finally:

@@ -311,7 +311,7 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
     recs = _peer(tmp_path, "guard", 1, attempts=12)
     for r in recs:  # every stop, of a killed controller or of one that stalled > 3 periods
         assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
-    kills = [r for r in recs if not r["live_trip"]]
+    kills = [r for r in recs if not r["live_trip"] and not r["weak_kill"]]
     assert kills, f"every attempt was a stall of the live controller: {recs}"
     for r in kills:
         assert r["zero_after_deadline_ms"] is not None and r["zero_after_deadline_ms"] <= 5.0, r
@@ -325,7 +325,7 @@ def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Pa
 @pytest.mark.slow
 @pytest.mark.netns
 def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -> None:
-    (r,) = _peer(tmp_path, "none", 1, attempts=3)[-1:]
+    (r,) = _peer(tmp_path, "none", 1, attempts=5)[-1:]
     assert r["exit_frames"] == 0 and r["silence_s"] > 0.2, r
     # a torque was applied when killed (the peer kills once it has seen > 1 N m; the torque
     # moves on in the ms before the kill lands, on a loaded machine by more than 1 N m)
@@ -338,7 +338,7 @@ def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -
 @pytest.mark.slow
 @pytest.mark.netns
 def test_control_a_firmware_watchdog_alone_zeroes_it(tmp_path: Path) -> None:
-    (r,) = _peer(tmp_path, "watchdog", 1, attempts=3)[-1:]
+    (r,) = _peer(tmp_path, "watchdog", 1, attempts=5)[-1:]
     assert r["exit_frames"] == 0 and r["silence_s"] > 0.1, r
     assert abs(r["torque_after_silence_nm"]) < 0.05, r
 
