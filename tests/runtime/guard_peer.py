@@ -192,7 +192,16 @@ def _exits(obs: Observer) -> list[dict[str, float]]:
     for t, i, d in obs.frames:
         if i == MOTOR_ID and d == EXIT:
             before = [c for c in cmds if c < t - CONCURRENT_S]
-            out.append({"t": t, "gap_ms": (t - before[-1]) * 1e3 if before else math.inf})
+            # the longest silence in the 10 ms before the exit frame: a live controller that
+            # stalled may resume just as the guardian sends, so its last command can be close
+            # to the exit frame although the guardian waited out the deadline before it
+            recent = [c for c in before if c >= t - 0.01]
+            recent = [before[len(before) - len(recent) - 1], *recent] \
+                if len(before) > len(recent) else recent
+            silence = (max(b - a for a, b in zip(recent, [*recent[1:], t], strict=True))
+                       if recent else math.inf)
+            out.append({"t": t, "gap_ms": (t - before[-1]) * 1e3 if before else math.inf,
+                        "silence_ms": silence * 1e3})
     return out
 
 
@@ -297,6 +306,7 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
     out["exit_frames"] = len(exits)
     # the first exit frame of the session: how long the command frames had stopped
     out["gap_before_first_exit_ms"] = exits[0]["gap_ms"] if exits else None
+    out["silence_before_first_exit_ms"] = exits[0]["silence_ms"] if exits else None
     first_exit = exits[0]["t"] if exits else None
     if first_exit is not None:
         t_cmd = max(t for t, _ in cmds if t < first_exit)

@@ -309,11 +309,14 @@ GAP_TOLERANCE_MS = 0.3
 @pytest.mark.netns
 def test_a_killed_controller_is_stopped_by_the_guardian_within_5_ms(tmp_path: Path) -> None:
     recs = _peer(tmp_path, "guard", 1, attempts=12)
-    for r in recs:  # every stop, of a killed controller or of one that stalled > 3 periods
-        assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
+    for r in recs:  # every stop, of a killed controller or of one that stalled > 3 periods,
+        # came after 3 periods of silence (a stalled live controller may resume just as the
+        # guardian sends: its silence is the one before that last command)
+        assert r["silence_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
     kills = [r for r in recs if not r["live_trip"] and not r["weak_kill"]]
     assert kills, f"every attempt was a stall of the live controller: {recs}"
     for r in kills:
+        assert r["gap_before_first_exit_ms"] >= 3.0 - GAP_TOLERANCE_MS, r
         assert r["zero_after_deadline_ms"] is not None and r["zero_after_deadline_ms"] <= 5.0, r
         # a torque was applied when killed: above the 0.1 N m the guardian counts as zero (the
         # peer kills once it has seen > 1 N m, but the torque moves on in the ms before)
