@@ -26,6 +26,7 @@ __all__ = ["build_parser", "main"]
 
 # Modules inside exo_codmp that provide sub-commands, in help order.
 BUILTIN_COMMANDS: tuple[str, ...] = (
+    "exo_codmp.cli.import_data",
     "exo_codmp.cli.inspect",
     "exo_codmp.cli.fit",
     "exo_codmp.cli.sweep",

@@ -15,6 +15,11 @@ Steps, in order:
    heel channel ``heel_pK_n`` or total vertical force ``grf_pK_n``.
 5. Cycles: :func:`exo_codmp.signals.segment_cycles`; fewer than 2 cycles is a warning and a
    problem.
+
+Format 1.2: the thigh angle columns are filled and resampled like the knee (not filtered);
+fit does not use them, so a long NaN run in one is a warning only. The labelled gait events
+of the trial's entry are passed on unchanged (they are times on the same axis); cycles are
+still segmented from the CSV's gait-event channel.
 """
 
 from __future__ import annotations
@@ -77,13 +82,15 @@ def process_raw(
     if raw.cut_short:
         warnings.append(cut_short_message(raw, file))
 
-    def clean(name: str) -> FloatArray:
+    def clean(name: str, used_by_fit: bool = True) -> FloatArray:
         x = raw.columns[name]
         runs = nan_runs(x)
         if not runs:
             return x
         if bool(np.isnan(x).all()):
-            problems.append(TrialProblem("column has no valid sample", source, None, name))
+            if used_by_fit:
+                problems.append(TrialProblem("column has no valid sample", source, None,
+                                             name))
             warnings.append(f"{name}: no valid sample")
             return np.zeros_like(x)
         for a, b in runs:
@@ -96,7 +103,8 @@ def process_raw(
                 msg = (f"NaN run of {n} samples at {where}, longer than "
                        f"{MAX_INTERPOLATED_NAN_RUN}: cannot be evaluated")
                 warnings.append(f"{name}: {msg}")
-                problems.append(TrialProblem(msg, source, la, name))
+                if used_by_fit:
+                    problems.append(TrialProblem(msg, source, la, name))
         return fill_nan_linear(t, x)
 
     fs = estimate_sample_rate(t) if fs_hz is None else float(fs_hz)
@@ -114,6 +122,12 @@ def process_raw(
         return np.interp(tu, t, x)
 
     knee = {"P1": uniform(clean("knee_p1_deg")), "P2": uniform(clean("knee_p2_deg"))}
+    thigh: dict[str, FloatArray] = {}
+    for role, col in raw.thigh_columns.items():
+        if bool(np.isnan(raw.columns[col]).all()):  # no made-up zeros: left out
+            warnings.append(f"{col}: no valid sample (no thigh angle for {role})")
+            continue
+        thigh[role] = uniform(clean(col, used_by_fit=False))
 
     force: FloatArray | None = None
     if raw.force_kind == "force_sagittal_n":
@@ -153,4 +167,4 @@ def process_raw(
         pair=raw.pair, trial=raw.trial, file=file, t_s=tu, fs_hz=fs, knee_deg=knee,
         force_sagittal_n=force, heel_strikes_s=strikes, cycles=cycles, warnings=warnings,
         problems=problems, channels=raw.channels, events_kind=dict(raw.events_kind),
-        force_kind=raw.force_kind)
+        force_kind=raw.force_kind, thigh_deg=thigh, events=dict(raw.events))

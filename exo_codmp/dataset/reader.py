@@ -24,15 +24,24 @@ from exo_codmp.dataset.errors import (
     UnknownPairError,
 )
 from exo_codmp.dataset.model import (
+    EVENT_KEYS,
     FORMAT,
+    KIND_PAIRS,
+    KIND_SINGLE,
+    KINDS,
     RECORDING_KEYS,
     ROLES,
+    THIGH_COLUMNS,
+    THIGH_LIMIT_DEG,
+    THIGH_REFERENCES,
     VERSION,
+    VERSION_GAIT,
     VERSION_RECORDING,
     VERSIONS,
     Participant,
     RawTrial,
     TrialEntry,
+    check_events_inside,
 )
 from exo_codmp.userfiles import check_keys, decode_text, parse_toml, read_bytes
 
@@ -40,15 +49,21 @@ if TYPE_CHECKING:
     from exo_codmp.dataset.model import ProcessedTrial
     from exo_codmp.signals import HeelStrikeConfig
 
-__all__ = ["TOML_NAME", "Dataset", "load_dataset", "validate_columns", "validate_document"]
+__all__ = ["TOML_NAME", "Dataset", "load_dataset", "required_version", "validate_columns",
+           "validate_document"]
 
 TOML_NAME = "dataset.toml"
 REQUIRED_COLUMNS = ("time_s", "knee_p1_deg", "knee_p2_deg")
 SMART_SHOE = ("heel", "mtp1", "mtp4", "toe")
-TOP_KEYS = {"format", "version", "name", "description", "participants", "trials", "metadata"}
+#: Keys that need format version 1.2 (top level, ``[[participants]]``; the trials' are
+#: :data:`EVENT_KEYS`).
+GAIT_TOP_KEYS = ("kind", "thigh_reference")
+GAIT_PARTICIPANT_KEYS = ("walker",)
+TOP_KEYS = {"format", "version", "name", "description", "participants", "trials", "metadata",
+            *GAIT_TOP_KEYS}
 PARTICIPANT_KEYS = {"id", "pair", "role", "tied_leg", "sex", "age", "height_cm", "mass_kg",
-                    "dominant_leg", "notes"}
-TRIAL_KEYS = {"pair", "trial", "file", "yaw0_deg", "notes", *RECORDING_KEYS}
+                    "dominant_leg", "notes", *GAIT_PARTICIPANT_KEYS}
+TRIAL_KEYS = {"pair", "trial", "file", "yaw0_deg", "notes", *RECORDING_KEYS, *EVENT_KEYS}
 #: Largest magnitude accepted in a CSV cell, by the column's unit suffix (docs/dataset-format.md):
 #: a guard against corrupt files (far beyond any human gait), so that no later arithmetic
 #: overflows. ``time_s`` is bounded by :data:`TIME_LIMIT_S`.
@@ -57,6 +72,12 @@ TIME_LIMIT_S = 1.0e9
 
 
 # --------------------------------------------------------------------------- TOML
+def _known_versions() -> str:
+    """``1, 1.1 and 1.2``."""
+    names = [str(v) for v in VERSIONS]
+    return ", ".join(names[:-1]) + " and " + names[-1]
+
+
 def _toml_line(text: str, table: str, index: int, key: str | None) -> int | None:
     """Best-effort 1-based line of ``key`` inside the ``index``-th (1-based) ``[[table]]``."""
     lines = text.splitlines()
@@ -122,7 +143,7 @@ def validate_document(
         raise top_err(FormatError, f"missing key (expected version = {VERSION})", "version")
     if isinstance(ver, bool) or not any(ver == v and type(ver) is type(v) for v in VERSIONS):
         raise top_err(FormatError, f"unknown format version {ver!r} (this reader knows "
-                      f"versions {' and '.join(str(v) for v in VERSIONS)})", "version")
+                      f"versions {_known_versions()})", "version")
     check_keys(doc, TOP_KEYS, source=source, error=FormatError,
                line_of=lambda k: _top_line(text, k) if text else None)
     name = doc.get("name")
@@ -130,6 +151,19 @@ def validate_document(
         raise top_err(FormatError, f"name must be a non-empty string, got {name!r}", "name")
     if "metadata" in doc and not isinstance(doc["metadata"], dict):
         raise top_err(FormatError, "metadata must be a table", "metadata")
+    for k in GAIT_TOP_KEYS:
+        if k in doc and ver < VERSION_GAIT:
+            raise top_err(FormatError, f"{k} needs version = {VERSION_GAIT} (the file says "
+                          f"version {ver})", k)
+    kind = doc.get("kind", KIND_PAIRS)
+    if kind not in KINDS:
+        raise top_err(FormatError, f"kind must be {' or '.join(repr(k) for k in KINDS)}, got "
+                      f"{kind!r}", "kind")
+    ref = doc.get("thigh_reference")
+    if ref is not None and ref not in THIGH_REFERENCES:
+        raise top_err(FormatError, "thigh_reference must be "
+                      f"{' or '.join(repr(k) for k in THIGH_REFERENCES)}, got {ref!r}",
+                      "thigh_reference")
 
     participants = _entries(doc, "participants", PARTICIPANT_KEYS, source, text)
     if not participants:
@@ -150,6 +184,10 @@ def validate_document(
             k = err.key or ""
             raise FormatError(err.message, source=source, key=pre + k,
                               line=_toml_line(text, "participants", i, k)) from None
+        if p.walker is not None and ver < VERSION_GAIT:
+            raise FormatError(f"walker needs version = {VERSION_GAIT} (the file says version "
+                              f"{ver})", source=source, key=pre + "walker",
+                              line=_toml_line(text, "participants", i, "walker"))
         if p.id in ids:
             raise FormatError(f"duplicate participant id {p.id!r}", source=source,
                               key=pre + "id", line=_toml_line(text, "participants", i, "id"))
@@ -164,6 +202,8 @@ def validate_document(
             if role not in rs:
                 raise FormatError(f"pair {pair} has no participant with role {role!r}",
                                   source=source, key="participants")
+    if kind == KIND_SINGLE:
+        _check_single_walkers(parts, source, text)
 
     trials_raw = _entries(doc, "trials", TRIAL_KEYS, source, text)
     trials: list[TrialEntry] = []
@@ -199,13 +239,56 @@ def validate_document(
                                       source=source, key=pre + "file",
                                       line=_toml_line(text, "trials", i, "file"))
         files[norm] = i
-        if tr.uses_recording_keys and ver != VERSION_RECORDING:
+        if tr.uses_recording_keys and ver < VERSION_RECORDING:
             k = next(k for k in RECORDING_KEYS if getattr(tr, k) is not None)
             raise FormatError(f"{k} needs version = {VERSION_RECORDING} (the file says "
                               f"version {ver})", source=source, key=pre + k,
                               line=_toml_line(text, "trials", i, k))
+        if tr.uses_gait_keys and ver < VERSION_GAIT:
+            k = next(k for k in EVENT_KEYS if getattr(tr, k) is not None)
+            raise FormatError(f"{k} needs version = {VERSION_GAIT} (the file says "
+                              f"version {ver})", source=source, key=pre + k,
+                              line=_toml_line(text, "trials", i, k))
         trials.append(tr)
     return name, tuple(parts), tuple(trials)
+
+
+def _check_single_walkers(parts: list[Participant], source: str, text: str) -> None:
+    """``kind = "single-walker"``: the two entries of a pair are one person's two legs."""
+    by_pair: dict[int, list[tuple[int, Participant]]] = {}
+    for i, p in enumerate(parts, start=1):
+        by_pair.setdefault(p.pair, []).append((i, p))
+    for pair, entries in sorted(by_pair.items()):
+        for i, p in entries:
+            if p.walker is None:
+                raise FormatError("a single-walker dataset names the walker of every entry",
+                                  source=source, key=f"participants[{i}].walker",
+                                  line=_toml_line(text, "participants", i, None))
+        (_, a), (i, b) = entries
+        if a.walker != b.walker:
+            raise FormatError(f"pair {pair} of a single-walker dataset is one person: walker "
+                              f"{b.walker!r} differs from {a.walker!r}", source=source,
+                              key=f"participants[{i}].walker",
+                              line=_toml_line(text, "participants", i, "walker"))
+        if a.tied_leg == b.tied_leg:
+            raise FormatError(f"pair {pair} of a single-walker dataset is one person's two "
+                              f"legs: both entries say tied_leg = {b.tied_leg!r}",
+                              source=source, key=f"participants[{i}].tied_leg",
+                              line=_toml_line(text, "participants", i, "tied_leg"))
+
+
+def required_version(doc: Mapping[str, Any], *, thigh: bool = False) -> int | float:
+    """The lowest format version that holds ``doc`` (and thigh columns, if ``thigh``):
+    1.2 for any format-1.2 key or a thigh column, 1.1 for a recording key, else 1."""
+    parts = doc.get("participants", [])
+    trials = doc.get("trials", [])
+    if (thigh or any(k in doc for k in GAIT_TOP_KEYS)
+            or any(k in p for p in parts for k in GAIT_PARTICIPANT_KEYS)
+            or any(k in t for t in trials for k in EVENT_KEYS)):
+        return VERSION_GAIT
+    if any(k in t for t in trials for k in RECORDING_KEYS):
+        return VERSION_RECORDING
+    return VERSION
 
 
 def _entries(doc: Mapping[str, Any], table: str, allowed: set[str], source: str, text: str
@@ -259,9 +342,13 @@ def resolve_inside(root: Path, file: str, source: str, key: str) -> Path:
 
 # --------------------------------------------------------------------------- CSV columns
 def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
-                     yaw0_key: str = "yaw0_deg", toml_source: str | None = None
+                     yaw0_key: str = "yaw0_deg", toml_source: str | None = None,
+                     version: int | float = VERSION
                      ) -> tuple[str | None, dict[str, str], dict[str, str]]:
-    """Check the columns of a trial CSV; return (force_kind, events_kind, events_columns)."""
+    """Check the columns of a trial CSV; return (force_kind, events_kind, events_columns).
+
+    In a format 1.2 file (``version``) the thigh columns are checked too (:func:`thigh_columns`).
+    """
     names = table.names
     hl = table.header_line
     for req in REQUIRED_COLUMNS:
@@ -276,6 +363,7 @@ def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
         raise NonNumericError("time_s must not be empty or NaN", source=source,
                               line=int(table.line_numbers[nan_t[0]]), column="time_s")
     _check_magnitudes(table, source)
+    thigh_columns(table, source, version)
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         k = int(bad[0]) + 1
@@ -332,6 +420,28 @@ def validate_columns(table: CsvTable, source: str, *, yaw0_deg: float | None,
     return force_kind, events_kind, events_col
 
 
+def thigh_columns(table: CsvTable, source: str, version: int | float) -> dict[str, str]:
+    """Role -> thigh column of a format 1.2 table, each value checked against
+    :data:`THIGH_LIMIT_DEG` (NaN is a missing value). In a version 1 or 1.1 file a column of
+    that name is an ordinary extra column, as it always was: ``{}``."""
+    if version < VERSION_GAIT:
+        return {}
+    out: dict[str, str] = {}
+    for role, name in THIGH_COLUMNS.items():
+        if name not in table.names:
+            continue
+        col = table.data[:, table.names.index(name)]
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(np.abs(col) > THIGH_LIMIT_DEG)
+        if bad.size:
+            r = int(bad[0])
+            raise NonNumericError(f"thigh angle {col[r]:.6g} deg is beyond +-{THIGH_LIMIT_DEG:g} "
+                                  "deg from its reference", source=source,
+                                  line=int(table.line_numbers[r]), column=name)
+        out[role] = name
+    return out
+
+
 def _check_magnitudes(table: CsvTable, source: str) -> None:
     """Refuse a cell beyond :data:`VALUE_LIMITS` / :data:`TIME_LIMIT_S` (NaN is allowed)."""
     for j, name in enumerate(table.names):
@@ -354,16 +464,26 @@ class Dataset:
     """A validated dataset folder (see :func:`load_dataset`)."""
 
     def __init__(self, root: Path, name: str, participants: tuple[Participant, ...],
-                 trials: tuple[TrialEntry, ...], toml_path: Path, display_root: str) -> None:
+                 trials: tuple[TrialEntry, ...], toml_path: Path, display_root: str, *,
+                 version: int | float = VERSION, kind: str = KIND_PAIRS,
+                 thigh_reference: str | None = None, toml_text: str = "") -> None:
         self.root = root
         self.name = name
         self.participants = participants
         self.trials = trials
         self.toml_path = toml_path
         self._display_root = display_root
+        #: The file's format version (1, 1.1 or 1.2).
+        self.version = version
+        #: ``"three-legged"`` (pairs of people) or ``"single-walker"`` (one person per pair,
+        #: P1 and P2 that person's legs).
+        self.kind = kind
+        #: What a thigh angle of 0 means (``"vertical"``, ``"trunk"``), None if not stated.
+        self.thigh_reference = thigh_reference
+        self._toml_text = toml_text
 
     def __repr__(self) -> str:
-        return (f"Dataset(name={self.name!r}, root={str(self.root)!r}, "
+        return (f"Dataset(name={self.name!r}, root={str(self.root)!r}, kind={self.kind!r}, "
                 f"pairs={list(self.pairs)}, trials={len(self.trials)})")
 
     @property
@@ -401,13 +521,18 @@ class Dataset:
         i = self.trials.index(entry) + 1
         force_kind, events_kind, events_col = validate_columns(
             table, src, yaw0_deg=entry.yaw0_deg, yaw0_key=f"trials[{i}].yaw0_deg",
-            toml_source=self._display(TOML_NAME))
+            toml_source=self._display(TOML_NAME), version=self.version)
+        events = entry.events
+        check_events(events, table, self._display(TOML_NAME), f"trials[{i}].",
+                     lambda k: _toml_line(self._toml_text, "trials", i, k)
+                     if self._toml_text else None)
         return RawTrial(pair=pair, trial=trial, path=path, yaw0_deg=entry.yaw0_deg,
                         columns=table.columns(), header_line=table.header_line,
                         line_numbers=table.line_numbers, comments=table.comments,
                         force_kind=force_kind, events_kind=events_kind,
                         events_columns=events_col, cut_short=entry.cut_short,
-                        ignored_tail_bytes=table.ignored_tail_bytes)
+                        ignored_tail_bytes=table.ignored_tail_bytes,
+                        thigh_columns=thigh_columns(table, src, self.version), events=events)
 
     def process_trial(self, pair: int, trial: int, fs_hz: float | None = None, *,
                       heel_strike: HeelStrikeConfig | None = None) -> ProcessedTrial:
@@ -446,7 +571,9 @@ def load_dataset(path: str | Path) -> Dataset:
     doc, text = read_toml(toml_path, toml_display)
     name, parts, trials = validate_document(doc, toml_display, text)
     root = root.resolve()
-    ds = Dataset(root, name, parts, trials, toml_path, display_root)
+    ds = Dataset(root, name, parts, trials, toml_path, display_root, version=doc["version"],
+                 kind=doc.get("kind", KIND_PAIRS), thigh_reference=doc.get("thigh_reference"),
+                 toml_text=text)
     for i, t in enumerate(trials, start=1):
         target = resolve_inside(root, t.file, toml_display, f"trials[{i}].file")
         if not target.is_file():
@@ -455,8 +582,28 @@ def load_dataset(path: str | Path) -> Dataset:
     return ds
 
 
-def parse_trial_text(text: str, source: str, yaw0_deg: float | None) -> CsvTable:
-    """Parse and validate CSV text as the reader would (used by the writer)."""
+def check_events(events: Mapping[str, Any], table: CsvTable, source: str, prefix: str,
+                 line_of: Any = None) -> None:
+    """Refuse a labelled event outside the recording (the first to the last ``time_s``),
+    naming the key ``prefix + key`` of ``dataset.toml`` (``source``)."""
+    if not events:
+        return
+    t = table.data[:, table.names.index("time_s")]
+    bad = check_events_inside(events, float(t[0]), float(t[-1]))
+    if bad is not None:
+        k, j, v = bad
+        raise FormatError(f"{k}[{j}] = {v!r} s is outside the recording (time_s "
+                          f"{t[0]:.9g} to {t[-1]:.9g} s)", source=source, key=prefix + k,
+                          line=None if line_of is None else line_of(k))
+
+
+def parse_trial_text(text: str, source: str, yaw0_deg: float | None, *,
+                     version: int | float = VERSION, entry: TrialEntry | None = None,
+                     toml_source: str | None = None) -> CsvTable:
+    """Parse and validate CSV text as the reader would (used by the writer): with
+    ``entry``, its labelled events must lie within the recording."""
     table = parse_csv_text(text, source)
-    validate_columns(table, source, yaw0_deg=yaw0_deg)
+    validate_columns(table, source, yaw0_deg=yaw0_deg, version=version)
+    if entry is not None:
+        check_events(entry.events, table, toml_source or source, "trials.")
     return table

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,8 +38,9 @@ from exo_codmp.dataset.model import (
     FORMAT,
     STATUS_COMPLETE,
     STATUS_RECORDING,
+    THIGH_COLUMNS,
     VERSION,
-    VERSION_RECORDING,
+    VERSION_GAIT,
     NewTrial,
     Participant,
     TrialEntry,
@@ -49,6 +50,7 @@ from exo_codmp.dataset.reader import (
     load_dataset,
     parse_trial_text,
     read_toml,
+    required_version,
     resolve_inside,
     validate_columns,
     validate_document,
@@ -106,6 +108,9 @@ def _new_trial(t: NewTrial | Mapping[str, Any], i: int) -> NewTrial:
     d = dict(t)
     if "comments" in d:
         d["comments"] = tuple(d["comments"])
+    if "events" in d and not isinstance(d["events"], Mapping):
+        raise FormatError("events must be a mapping of event key -> times",
+                          key=f"trials[{i}].events")
     try:
         return NewTrial(**d)
     except TypeError as err:
@@ -119,10 +124,12 @@ def _entry(t: NewTrial, i: int) -> TrialEntry:
         raise FormatError(err.message, key=f"trials[{i}].{err.key}") from None
 
 
-def _csv_text(t: NewTrial, entry: TrialEntry, float_format: str, root: Path) -> str:
+def _csv_text(t: NewTrial, entry: TrialEntry, float_format: str, root: Path,
+              version: int | float) -> str:
     text = format_csv(t.columns, comments=t.comments, float_format=float_format)
     # refuse what the reader would refuse; errors name the file as it would be written
-    parse_trial_text(text, str(root / entry.file), entry.yaw0_deg)
+    parse_trial_text(text, str(root / entry.file), entry.yaw0_deg, version=version,
+                     entry=entry, toml_source=str(root / TOML_NAME))
     return text
 
 
@@ -135,8 +142,13 @@ def write_dataset(
     description: str | None = None,
     metadata: Mapping[str, Any] | None = None,
     float_format: str = "%.10g",
+    kind: str | None = None,
+    thigh_reference: str | None = None,
 ) -> Path:
     """Write a whole dataset folder atomically; return its path.
+
+    The file says the lowest format version that holds what is written (1; 1.2 with a
+    thigh column, labelled events, ``kind``, ``thigh_reference`` or a ``walker``).
 
     Parameters
     ----------
@@ -154,6 +166,9 @@ def write_dataset(
         ``columns``, optional ``file``, ``yaw0_deg``, ``notes``, ``comments``).
     description, metadata:
         Optional top-level ``description`` string and free-form ``[metadata]`` table.
+    kind, thigh_reference:
+        Format 1.2, optional: ``"three-legged"`` or ``"single-walker"``; what a thigh angle
+        of 0 means (``"vertical"`` or ``"trunk"``). See docs/dataset-format.md.
     float_format:
         printf format of every column but ``time_s`` (written exactly, shortest ``repr``).
     """
@@ -161,12 +176,17 @@ def write_dataset(
     news = [_new_trial(t, i) for i, t in enumerate(trials, start=1)]
     entries = [_entry(t, i) for i, t in enumerate(news, start=1)]
     doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "name": name}
+    if kind is not None:
+        doc["kind"] = kind
+    if thigh_reference is not None:
+        doc["thigh_reference"] = thigh_reference
     if description is not None:
         doc["description"] = description
     if metadata is not None:
         doc["metadata"] = dict(metadata)
     doc["participants"] = [p.to_toml() for p in parts]
     doc["trials"] = [e.to_toml() for e in entries]
+    doc["version"] = required_version(doc, thigh=any(t.has_thigh for t in news))
     claim = as_claim(path, command="write_dataset")
     root = claim.path
     validate_document(doc, str(root / TOML_NAME))
@@ -174,7 +194,7 @@ def write_dataset(
         toml_text = dumps_document(doc)
     except (TypeError, ValueError) as err:
         raise FormatError(f"cannot be written as TOML: {err}", key="metadata") from err
-    texts = [(e.file, _csv_text(t, e, float_format, root))
+    texts = [(e.file, _csv_text(t, e, float_format, root, doc["version"]))
              for t, e in zip(news, entries, strict=True)]
     with output_dir(claim) as tmp:
         for i, (file, text) in enumerate(texts, start=1):
@@ -216,8 +236,9 @@ def append_trial(
                 f"file {entry.file!r} already belongs to trial {t.trial} of pair {t.pair}",
                 source=toml_display, key="trials.file")
     doc["trials"].append(entry.to_toml())
+    doc["version"] = max(ds.version, required_version(doc, thigh=new.has_thigh))
     validate_document(doc, toml_display)
-    text = _csv_text(new, entry, float_format, Path(dataset_path))
+    text = _csv_text(new, entry, float_format, Path(dataset_path), doc["version"])
     toml_text = dumps_document(doc)
     target = resolve_inside(ds.root, entry.file, toml_display,
                             f"trials[{len(doc['trials'])}].file")
@@ -250,13 +271,14 @@ def begin_dataset(
     return root
 
 
-def _check_stream_columns(names: Sequence[str], source: str, yaw0_deg: float | None) -> None:
+def _check_stream_columns(names: Sequence[str], source: str, yaw0_deg: float | None,
+                          version: int | float) -> None:
     """The reader's column checks on a header alone (two rows of zeros stand for the data)."""
     data = np.zeros((2, len(names)))
     if "time_s" in names:
         data[1, list(names).index("time_s")] = 1.0
     table = CsvTable(list(names), data, 1, np.array([2, 3], dtype=np.int64), ())
-    validate_columns(table, source, yaw0_deg=yaw0_deg)
+    validate_columns(table, source, yaw0_deg=yaw0_deg, version=version)
 
 
 def begin_trial(
@@ -291,10 +313,12 @@ def begin_trial(
     doc, _ = read_toml(ds.toml_path, toml_display)
     doc.setdefault("trials", [])
     doc["trials"].append(entry.to_toml())
-    doc["version"] = VERSION_RECORDING
+    doc["version"] = max(ds.version, required_version(
+        doc, thigh=any(c in columns for c in THIGH_COLUMNS.values())))
     validate_document(doc, toml_display)  # duplicates, unknown pair, file outside...
     target = resolve_inside(ds.root, entry.file, toml_display, f"trials[{i}].file")
-    _check_stream_columns(columns, str(Path(dataset_path) / entry.file), yaw0_deg)
+    _check_stream_columns(columns, str(Path(dataset_path) / entry.file), yaw0_deg,
+                          doc["version"])
     header = csv_header_text(columns, comments).encode("utf-8")
     target.parent.mkdir(parents=True, exist_ok=True)
     try:
@@ -355,14 +379,14 @@ def finish_trial(
     if not old.cut_short:
         raise FormatError(f"trial {trial} of pair {pair} is not being recorded (status "
                           f"{old.status!r})", source=toml_display, key=f"trials[{i}].status")
-    entry = TrialEntry(pair=old.pair, trial=old.trial, file=old.file, yaw0_deg=old.yaw0_deg,
-                       notes=old.notes, status=STATUS_COMPLETE, samples=int(samples),
-                       duration_s=round(float(duration_s), 6), stop_reason=stop_reason)
+    entry = replace(old, status=STATUS_COMPLETE, samples=int(samples),
+                    duration_s=round(float(duration_s), 6), stop_reason=stop_reason)
     doc["trials"][i - 1] = entry.to_toml()
     validate_document(doc, toml_display)
     if columns is not None:
         text = format_csv(columns, comments=comments, float_format=float_format)
-        parse_trial_text(text, str(Path(dataset_path) / entry.file), entry.yaw0_deg)
+        parse_trial_text(text, str(Path(dataset_path) / entry.file), entry.yaw0_deg,
+                         version=ds.version, entry=entry, toml_source=toml_display)
         atomic_write_text(ds.trial_path(old), text)
     atomic_write_text(ds.toml_path, dumps_document(doc))
     return entry
@@ -386,8 +410,10 @@ def abandon_trial(dataset_path: str | Path, *, pair: int, trial: int) -> None:
         raise FormatError("holds data rows: not removed", source=str(path))
     doc, _ = read_toml(ds.toml_path, toml_display)
     del doc["trials"][i - 1]
-    if not any(t.uses_recording_keys for t in ds.trials if t is not entry):
-        doc["version"] = VERSION  # as it was before begin_trial
+    if ds.version < VERSION_GAIT and not any(t.uses_recording_keys for t in ds.trials
+                                             if t is not entry):
+        doc["version"] = VERSION  # as it was before begin_trial (a 1.2 file stays 1.2: its
+        # CSVs may hold thigh columns)
     validate_document(doc, toml_display)
     atomic_write_text(ds.toml_path, dumps_document(doc))
     path.unlink()
