@@ -152,7 +152,8 @@ def walk() -> Walk:
 def test_every_command_and_option_explains_itself(walk: Walk) -> None:
     # the tree is the real one: the built-in commands and the bench's entry point are there
     assert {"exo-codmp fit", "exo-codmp can decode", "exo-codmp sim leg",
-            "exo-codmp bench", "exo-codmp demo"} <= set(walk.commands)
+            "exo-codmp bench", "exo-codmp demo", "exo-codmp import moore2015"
+            } <= set(walk.commands)
     problems = walk.problems
     assert not problems, "\n".join(f"{c} {o}: {r}" for c, o, r in problems)
     print(f"\nchecked {len(walk.commands)} commands and {len(walk.options)} options")
@@ -208,7 +209,7 @@ def _readme_rows() -> list[list[str]]:
         m = re.match(r"\|\s*`exo-codmp ([^`]*)`\s*\|", line)
         if m:
             words = m.group(1).replace("\\|", "|").split()
-            cmd = [w for w in words if w == "|" or re.fullmatch(r"[a-z][a-z-]*", w)]
+            cmd = [w for w in words if w == "|" or re.fullmatch(r"[a-z][a-z0-9-]*", w)]
             rows.append(cmd)
     return rows
 

@@ -79,7 +79,9 @@ def sweep(tmp: Path, synth: Path) -> str:
 
 def moore(tmp: Path) -> str:
     data = tmp / "moore"
-    sh(sys.executable, str(EXAMPLES / "moore_as_dataset.py"), str(data))
+    src = Path(__file__).resolve().parents[3] / "shared" / "data" / "moore2015"
+    sh("exo-codmp", "import", "moore2015", str(src / "UnpertPre_data.csv"),
+       str(src / "UnpertPre__event.csv"), str(data), "--start-s", "5", "--end-s", "50")
     out = ["| method | N = 5 cycles | N = 30 cycles |", "|---|---|---|"]
     for m, label in (("paper", "`paper` (baseline LWR)"),
                      ("improved", "`improved` (baseline global)")):

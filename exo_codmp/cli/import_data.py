@@ -82,7 +82,13 @@ def run_moore2015(args: argparse.Namespace) -> int:
     from exo_codmp.dataset.moore2015 import import_moore2015
     from exo_codmp.output_contract import claim_output
 
+    from exo_codmp.dataset.errors import MissingFileError
+
     data, events = Path(args.data), Path(args.events)
+    for f in (data, events):  # a missing input is named before the output is judged
+        if not f.is_file():
+            raise MissingFileError("file not found" if not f.exists() else
+                                   "not a regular file", source=str(f))
     # never inside (or over) the folder an input file lies in
     claim = claim_output(args.out, command=COMMAND_MOORE, force=args.force,
                          inputs=sorted({data.parent, events.parent}, key=str))
@@ -91,6 +97,7 @@ def run_moore2015(args: argparse.Namespace) -> int:
     if args.json:
         sys.stdout.write(json.dumps({
             "out": str(args.out), "samples_recorded": res.samples_in,
+            "recorded_t0_s": res.recorded_t0_s, "recorded_t1_s": res.recorded_t1_s,
             "samples": res.samples_out, "fs_hz": res.fs_hz, "t0_s": res.t0_s,
             "t1_s": res.t1_s, "largest_gap_s": res.largest_gap_s, "events": res.events,
             "events_in_file": res.events_in_file, "walker": res.walker,
@@ -101,8 +108,9 @@ def run_moore2015(args: argparse.Namespace) -> int:
                    for k, n in res.events.items())
     print(f"walker {res.walker} ({res.mass_kg:g} kg, {res.height_m:g} m): P1 = left leg, "
           "P2 = right leg")
-    print(f"{res.samples_in} recorded samples, t = {res.t0_s:.3f}-{res.t1_s:.3f} s (largest "
-          f"gap {res.largest_gap_s:.3f} s) -> {res.samples_out} samples at {res.fs_hz:g} Hz")
+    print(f"{res.samples_in} recorded samples ({res.recorded_t0_s:.3f}-{res.recorded_t1_s:.3f}"
+          f" s, largest gap {res.largest_gap_s:.3f} s) -> {res.samples_out} samples at "
+          f"{res.fs_hz:g} Hz, t = {res.t0_s:.3f}-{res.t1_s:.3f} s")
     print(f"events: {ev}")
     print(f"wrote {args.out}")
     return int(ExitCode.OK)

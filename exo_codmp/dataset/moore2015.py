@@ -95,6 +95,8 @@ class MooreImport:
 
     out: Path
     samples_in: int
+    recorded_t0_s: float
+    recorded_t1_s: float
     samples_out: int
     fs_hz: float
     t0_s: float
@@ -288,16 +290,14 @@ def import_moore2015(
     info = data_path.parent / SUBJECT_INFO
     walker, age, info_mass, info_height = (read_subject_info(info) if info.is_file() else
                                            (data_path.stem, None, None, None))
-    if mass_kg is None:
-        if info_mass is None:
-            raise MissingFileError(f"--mass-kg is required: no mass in {SUBJECT_INFO} beside "
-                                   "the data file", source=str(info))
-        mass_kg = info_mass
-    if height_m is None:
-        if info_height is None:
-            raise MissingFileError(f"--height-m is required: no height in {SUBJECT_INFO} "
-                                   "beside the data file", source=str(info))
-        height_m = info_height
+    for opt, given, found, col in (("--mass-kg", mass_kg, info_mass, "mass"),
+                                   ("--height-m", height_m, info_height, "height")):
+        if given is None and found is None:
+            why = (f"has no {col} column" if info.is_file() else
+                   f"not found beside {data_path.name}")
+            raise MissingFileError(f"{why}: give {opt}", source=str(info))
+    mass_kg = info_mass if mass_kg is None else mass_kg
+    height_m = info_height if height_m is None else height_m
     mass = _person(mass_kg, "--mass-kg", MASS_RANGE_KG, "kg")
     height = _person(height_m, "--height-m", HEIGHT_RANGE_M, "m")
     if start_s is not None and end_s is not None and not end_s > start_s:
@@ -339,7 +339,8 @@ def import_moore2015(
         description="One person walking on a split-belt treadmill (no partner, no interaction "
                     "force): P1 is the left leg, P2 the right leg.")
     return MooreImport(
-        out=root, samples_in=int(used.size), samples_out=int(tu.size), fs_hz=float(fs_hz),
+        out=root, samples_in=int(used.size), recorded_t0_s=float(used[0]),
+        recorded_t1_s=float(used[-1]), samples_out=int(tu.size), fs_hz=float(fs_hz),
         t0_s=t0, t1_s=t1, largest_gap_s=gap,
         events={k: int(v.size) for k, v in events.items()},
         events_in_file={k: int(v.size) for k, v in events_all.items()},
