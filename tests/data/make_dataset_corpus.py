@@ -128,6 +128,23 @@ CASES: dict[str, dict[str, str]] = {
         "grf_p1_n", "heel_strike_p1").replace("0.02,6.0,6.4,80.0", "0.02,6.0,6.4,2")
         .replace(",10.0,", ",0,").replace(",0.0,", ",1,").replace(",200.0,", ",0,")
         .replace(",300.0,340", ",0,340").replace(",400.0,", ",0,")},
+    # format 1.2: thigh columns, labelled events, single walkers
+    "thigh_out_of_range": {"dataset.toml": toml("x").replace("version = 1", "version = 1.2"),
+                           "pair1_trial1.csv": TINY.replace("grf_p2_n\n", "grf_p2_n,thigh_p1_deg\n")
+                           .replace("0\n", "0,10.0\n").replace("0.02,6.0,6.4,80.0,320.0,10.0",
+                                                                "0.02,6.0,6.4,80.0,320.0,212")},
+    "events_not_increasing": {"dataset.toml": toml("x", "heel_strikes_p1_s = [0.01, 0.03, 0.02]\n")
+                              .replace("version = 1", "version = 1.2"), "pair1_trial1.csv": TINY},
+    "events_outside_recording": {"dataset.toml": toml("x", "toe_offs_p2_s = [0.02, 0.5]\n")
+                                 .replace("version = 1", "version = 1.2"),
+                                 "pair1_trial1.csv": TINY},
+    "events_need_version": {"dataset.toml": toml("x", "heel_strikes_p1_s = [0.01]\n")
+                            .replace("version = 1", "version = 1.1"), "pair1_trial1.csv": TINY},
+    "walker_mismatch": {"dataset.toml": toml("x").replace("version = 1", "version = 1.2")
+                        .replace('name = "x"\n', 'name = "x"\nkind = "single-walker"\n')
+                        .replace('tied_leg = "R"\n', 'tied_leg = "R"\nwalker = "a"\n')
+                        .replace('tied_leg = "L"\n', 'tied_leg = "L"\nwalker = "b"\n'),
+                        "pair1_trial1.csv": TINY},
     # warnings for inspect (exit 0), refusals for fit
     "nan_run_long": {"dataset.toml": toml("nan run"),
                      "pair1_trial1.csv": walking_csv(4.4, _nan("knee_p1_deg", 60, 12))},

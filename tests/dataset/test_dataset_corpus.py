@@ -43,6 +43,17 @@ ERRORS: dict[str, tuple[str, str, str]] = {
     "partial_smart_shoe": ("pair1_trial1.csv", ":2: column 'mtp1_p1_n'", "smart-shoe"),
     "bad_heel_strike_value": ("pair1_trial1.csv", ":5: column 'heel_strike_p1'",
                               "must be 0 or 1, got 2"),
+    # format 1.2
+    "thigh_out_of_range": ("pair1_trial1.csv", ":5: column 'thigh_p1_deg'",
+                           "thigh angle 212 deg is beyond +-180 deg"),
+    "events_not_increasing": ("dataset.toml", ":21: key 'trials[1].heel_strikes_p1_s'",
+                              "strictly increasing"),
+    "events_outside_recording": ("dataset.toml", ":21: key 'trials[1].toe_offs_p2_s'",
+                                 "toe_offs_p2_s[1] = 0.5 s is outside the recording"),
+    "events_need_version": ("dataset.toml", ":21: key 'trials[1].heel_strikes_p1_s'",
+                            "needs version = 1.2 (the file says version 1.1)"),
+    "walker_mismatch": ("dataset.toml", ":18: key 'participants[2].walker'",
+                        "is one person: walker 'b' differs from 'a'"),
 }
 # case -> words that must appear in inspect's output (exit 0)
 WARNINGS: dict[str, str] = {
