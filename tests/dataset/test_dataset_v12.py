@@ -7,6 +7,7 @@ the repository's own history run on the same files.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import shutil
@@ -193,7 +194,9 @@ def _reader_11(tmp_path: Path) -> Path:
     return dest
 
 
-def test_the_11_reader_refuses_a_12_file_in_one_line(tmp_path: Path) -> None:
+@pytest.mark.slow  # three fresh interpreters of the old package (numpy, scipy): ~10-20 s
+def test_the_11_reader_refuses_a_12_file_in_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     root = _write_v12(tmp_path / "d")
     old = _reader_11(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(old)}
@@ -218,11 +221,9 @@ def test_the_11_reader_refuses_a_12_file_in_one_line(tmp_path: Path) -> None:
     # and the 1.1 reader reads a v1 file written by the new writer (the corpus's valid one)
     proc = run_old("inspect", str(REPO / "tests" / "data" / "valid_small"), "--json")
     assert proc.returncode == 0, proc.stderr
-    new = subprocess.run([sys.executable, "-m", "exo_codmp", "inspect",
-                          str(REPO / "tests" / "data" / "valid_small"), "--json"],
-                         capture_output=True, text=True, timeout=120, check=False,
-                         env={**os.environ, "PYTHONPATH": str(REPO)})
-    assert new.stdout == proc.stdout
+    capsys.readouterr()
+    assert main(["inspect", str(REPO / "tests" / "data" / "valid_small"), "--json"]) == 0
+    assert capsys.readouterr().out == proc.stdout
 
 
 # ------------------------------------------------------------------ checks, one line
@@ -324,7 +325,7 @@ def test_event_arrays_are_accepted_exactly_when_finite_and_strictly_increasing(
     ok = (all(isinstance(v, (int, float)) and not isinstance(v, bool)
               and math.isfinite(float(v)) for v in values)  # type: ignore[arg-type]
           and all(float(b) > float(a)  # type: ignore[arg-type]
-                  for a, b in zip(values, values[1:], strict=False)))
+                  for a, b in itertools.pairwise(values)))
     try:
         e = TrialEntry(pair=1, trial=1, file="a.csv", heel_strikes_p2_s=values)  # type: ignore[arg-type]
     except InputError as err:
