@@ -79,10 +79,9 @@ def _no_source(args: argparse.Namespace) -> int:
 
 
 def run_moore2015(args: argparse.Namespace) -> int:
+    from exo_codmp.dataset.errors import MissingFileError
     from exo_codmp.dataset.moore2015 import import_moore2015
     from exo_codmp.output_contract import claim_output
-
-    from exo_codmp.dataset.errors import MissingFileError
 
     data, events = Path(args.data), Path(args.events)
     for f in (data, events):  # a missing input is named before the output is judged
