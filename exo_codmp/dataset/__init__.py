@@ -22,9 +22,14 @@ from exo_codmp.dataset.errors import (
     UnknownPairError,
 )
 from exo_codmp.dataset.model import (
+    EVENT_KEYS,
     FORMAT,
+    KINDS,
     MAX_INTERPOLATED_NAN_RUN,
+    THIGH_COLUMNS,
+    THIGH_REFERENCES,
     VERSION,
+    VERSION_GAIT,
     NewTrial,
     Participant,
     ProcessedTrial,
@@ -43,9 +48,14 @@ from exo_codmp.dataset.writer import (
 )
 
 __all__ = [
+    "EVENT_KEYS",
     "FORMAT",
+    "KINDS",
     "MAX_INTERPOLATED_NAN_RUN",
+    "THIGH_COLUMNS",
+    "THIGH_REFERENCES",
     "VERSION",
+    "VERSION_GAIT",
     "Dataset",
     "DatasetError",
     "DuplicateTrialError",
