@@ -240,7 +240,7 @@ def resample_moore(t: FloatArray, columns: dict[str, FloatArray], fs_hz: float,
     if int(keep.sum()) < 2:
         raise InputError(f"the window {a:g} to {b:g} s holds {int(keep.sum())} recorded "
                          f"sample(s) (the recording: {t[0]:g} to {t[-1]:g} s); at least 2 "
-                         "are needed", key="start_s")
+                         "are needed", key="--start-s")
     tw = t[keep]
     out: dict[str, FloatArray] = {}
     tu = tw
