@@ -3,21 +3,22 @@
 For every trial the grid-independent part of Algorithm 1 is prepared once
 (:meth:`exo_codmp.dmp.CoDMPLearner.prepare`) and the whole grid -- or a chunk of it -- is
 integrated at once (:meth:`~exo_codmp.dmp.CoDMPLearner.integrate`, vectorised over the grid).
-Tasks (trial x grid chunk) are spread over processes with
-:class:`concurrent.futures.ProcessPoolExecutor`. The score of a grid point is the mean, over
-every (trial, participant) cell, of the Co-DMP RMSE of the evaluation protocol
-(:mod:`exo_codmp.evaluation.protocol`: first N predicted cycles, the same samples as ``fit``),
-so the sweep's value at (Q, L, c) equals the mean of the Co-DMP column of ``exo-codmp fit``
-with those parameters.
+Tasks (trial x chunk of :data:`CHUNK_POINTS` grid points) form a campaign
+(:mod:`exo_codmp.campaign`): local processes or a Dask cluster, resumable in a folder.
+The score of a grid point is the mean, over every (trial, participant) cell, of the
+Co-DMP RMSE of the evaluation protocol (:mod:`exo_codmp.evaluation.protocol`: first N
+predicted cycles, the same samples as ``fit``), so the sweep's value at (Q, L, c) equals
+the mean of the Co-DMP column of ``exo-codmp fit`` with those parameters.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+import json
 import math
 import os
 import sys
-from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Protocol
@@ -25,6 +26,7 @@ from typing import IO, Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from exo_codmp.campaign import CampaignFolder, CampaignResult, Task, file_sha256, run_campaign
 from exo_codmp.errors import InputError
 from exo_codmp.evaluation.protocol import (
     ROLES,
@@ -39,12 +41,15 @@ from exo_codmp.evaluation.protocol import (
 from exo_codmp.output_contract import OutputClaim, claim_output, write_output_bytes
 
 __all__ = [
+    "CHUNK_POINTS",
     "MAX_GRID",
+    "SURFACE_NAME",
     "SweepResult",
     "grid_points",
     "parse_range",
     "run_sweep",
     "surface_csv_text",
+    "sweep_task",
 ]
 
 F64 = NDArray[np.float64]
@@ -105,16 +110,24 @@ def grid_points(Q: F64, L: F64, c: F64) -> tuple[F64, F64, F64]:
 _CACHE: dict[tuple[Any, ...], tuple[TrialInputs, Any, dict[str, Any]]] = {}
 
 
-def _prepared(path: str, pair: int, trial: int, cycles: int, method: str, learner: Any
+def _learner_from(doc: Any) -> Any:
+    if doc is None:
+        return None
+    from exo_codmp.dmp import LearnerConfig
+
+    return LearnerConfig(**doc)
+
+
+def _prepared(path: str, pair: int, trial: int, cycles: int, method: str, learner_doc: Any
               ) -> tuple[TrialInputs, Any, dict[str, Any]]:
-    key = (path, pair, trial, cycles, method, learner)
+    key = (path, pair, trial, cycles, method, json.dumps(learner_doc, sort_keys=True))
     hit = _CACHE.get(key)
     if hit is not None:
         return hit
     from exo_codmp.dataset import load_dataset
     from exo_codmp.dmp import CoDMPLearner, baseline_predict
 
-    cfg = EvalConfig(cycles=cycles, method=method, learner=learner)
+    cfg = EvalConfig(cycles=cycles, method=method, learner=_learner_from(learner_doc))
     ds = load_dataset(path)
     inp = prepare_inputs(ds, pair, trial, cfg)
     lc = learner_config(cfg)
@@ -134,17 +147,25 @@ def _prepared(path: str, pair: int, trial: int, cycles: int, method: str, learne
     return inp, prep, extra
 
 
-def _task(path: str, pair: int, trial: int, cycles: int, method: str, learner: Any,
-          Q: F64, L: F64, c: F64) -> F64:
-    """RMSE (2, G) of P1 and P2 for a chunk of the grid on one trial."""
-    inp, prep, extra = _prepared(path, pair, trial, cycles, method, learner)
+def sweep_task(inputs: dict[str, Any], settings: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One campaign task (:mod:`exo_codmp.campaign`): the RMSE of P1 and P2 [deg] for a chunk
+    of the grid on one trial. ``inputs``: dataset path (and its trial file's SHA-256, part of
+    the key only), pair, trial and the chunk's Q, L, c values; ``settings``: cycles, method and
+    the learner's fields (or None). ``seed`` is unused (the sweep has no randomness)."""
+    del seed
+    Q = np.asarray(inputs["Q"], dtype=np.float64)
+    L = np.asarray(inputs["L"], dtype=np.float64)
+    c = np.asarray(inputs["c"], dtype=np.float64)
+    inp, prep, extra = _prepared(str(inputs["dataset"]), int(inputs["pair"]),
+                                 int(inputs["trial"]), int(settings["cycles"]),
+                                 str(settings["method"]), settings["learner"])
     y1h, y2h = extra["learner"].integrate(prep, Q, L, c)
     out = np.empty((2, Q.size))
     for i, (role, y, yh) in enumerate((("P1", inp.y1, y1h), ("P2", inp.y2, y2h))):
         yh = np.asarray(yh, dtype=np.float64).reshape(Q.size, -1)
         mask = np.isfinite(yh).all(axis=0) & np.isfinite(extra[f"base_{role}"])
         out[i] = rmse_over_cycles(y, yh, extra[f"scored_{role}"], mask)
-    return out
+    return {"rmse_deg": out.tolist()}
 
 
 # -- driver ------------------------------------------------------------------------------------
@@ -152,7 +173,10 @@ def _task(path: str, pair: int, trial: int, cycles: int, method: str, learner: A
 
 @dataclass
 class SweepResult:
-    """RMSE surface: ``rmse[cell, g]`` for cells ``(pair, trial, role, participant)``."""
+    """RMSE surface: ``rmse[cell, g]`` for cells ``(pair, trial, role, participant)``.
+
+    ``failures``: the campaign's tasks that produced no result (their cells are NaN and no
+    surface was written); ``reused``: task results taken from the campaign folder."""
 
     Q: F64
     L: F64
@@ -160,6 +184,7 @@ class SweepResult:
     cells: list[tuple[int, int, str, str]]
     rmse: F64                 #: (n_cells, G) degrees
     elapsed_s: float
+    campaign: CampaignResult | None = None
 
     @property
     def mean_rmse(self) -> F64:
@@ -188,34 +213,11 @@ def surface_csv_text(res: SweepResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-class _Progress:
-    def __init__(self, total: int, clock: _Clock | None, stream: IO[str] | None) -> None:
-        self.total = total
-        self.done = 0
-        self.clock = clock
-        self.t0 = clock.now() if clock is not None else 0.0
-        self.stream = stream
-        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
-
-    def elapsed(self) -> float:
-        return self.clock.now() - self.t0 if self.clock is not None else 0.0
-
-    def step(self) -> None:
-        self.done += 1
-        if self.stream is None:
-            return
-        width = 30
-        k = int(width * self.done / self.total)
-        el = self.elapsed()
-        eta = el / self.done * (self.total - self.done)
-        line = (f"sweep [{'#' * k}{'.' * (width - k)}] {self.done}/{self.total} tasks "
-                f"{el:6.1f} s elapsed, ~{eta:5.1f} s left")
-        if self.tty:
-            end = "\n" if self.done == self.total else ""
-            self.stream.write("\r" + line + end)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+#: Grid points per task: the grid is cut into chunks of this size (independent of where the
+#: tasks run, so a campaign has the same tasks, keys and results on any number of workers).
+CHUNK_POINTS = 256
+#: The surface's name inside a campaign folder.
+SURFACE_NAME = "surface.csv"
 
 
 def run_sweep(
@@ -228,11 +230,17 @@ def run_sweep(
     method: str = "paper",
     learner: Any = None,
     jobs: int = 1,
+    scheduler: str | None = None,
+    campaign: CampaignFolder | None = None,
+    chunk_points: int = CHUNK_POINTS,
     clock: _Clock | None = None,
     progress: IO[str] | None = None,
     out: str | os.PathLike[str] | OutputClaim | None = None,
 ) -> SweepResult:
     """Evaluate the grid ``Q x L x c`` on every trial of ``dataset``.
+
+    The work is a campaign (:func:`exo_codmp.campaign.run_campaign`) of one task per trial
+    and chunk of ``chunk_points`` grid points (:func:`sweep_task`).
 
     Parameters
     ----------
@@ -242,7 +250,13 @@ def run_sweep(
         A :class:`exo_codmp.dmp.LearnerConfig` replacing the method's (its Q, L, c are the
         grid's).
     jobs:
-        Worker processes (1: in this process, no pool).
+        Local worker processes (1: in this process, no pool).
+    scheduler:
+        A running Dask scheduler's address instead of local processes (docs/campaigns.md).
+    campaign:
+        A claimed :class:`exo_codmp.campaign.CampaignFolder` (command ``sweep``): task results
+        are reused from it and written to it as they arrive, and the surface goes to
+        ``surface.csv`` in it; ``None``: nothing is kept between runs.
     clock:
         Supplies elapsed time for the progress bar and the result (anything with ``now()``,
         e.g. :class:`exo_codmp.runtime.clock.MonotonicClock`); ``None``: elapsed reported as 0.
@@ -251,18 +265,22 @@ def run_sweep(
     out:
         If given, the surface CSV is written there under the output contract
         (:mod:`exo_codmp.output_contract`; a path is claimed as command ``sweep``, the
-        dataset as input).
+        dataset as input). Nothing is written when a task failed (``result.campaign``).
     """
     from exo_codmp.dataset import load_dataset
 
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InputError(f"jobs must be an integer >= 1, got {jobs!r}", key="--jobs")
+    if isinstance(chunk_points, bool) or not isinstance(chunk_points, int) or chunk_points < 1:
+        raise InputError(f"chunk_points must be an integer >= 1, got {chunk_points!r}",
+                         key="chunk_points")
     cfg = EvalConfig(cycles=cycles, method=method, learner=learner)  # validates
     ds = load_dataset(Path(dataset))
     claim = out if isinstance(out, OutputClaim) or out is None else claim_output(
         out, command="sweep", kind="file", inputs=(ds.root,))  # refused before the work
     path = str(Path(ds.root).resolve())
-    trials = sorted((t.pair, t.trial) for t in ds.trials)
+    entries = {(t.pair, t.trial): t for t in ds.trials}
+    trials = sorted(entries)
     if not trials:
         raise InputError("the dataset has no trials", source=ds.toml_path, key="trials")
     # Refuse unusable trials up front, in this process, with the dataset's own message.
@@ -270,45 +288,42 @@ def run_sweep(
         ds.process_trial(p, k).validate_for_fit()
     qg, lg, cg = grid_points(np.asarray(Q, float), np.asarray(L, float), np.asarray(c, float))
     G = qg.size
-    n_chunks = max(1, min(G, math.ceil(2 * jobs / len(trials)))) if jobs > 1 else 1
-    bounds = np.linspace(0, G, n_chunks + 1).astype(int)
-    tasks = [(p, k, int(bounds[j]), int(bounds[j + 1]))
-             for p, k in trials for j in range(n_chunks) if bounds[j + 1] > bounds[j]]
+    bounds = [*range(0, G, chunk_points), G]
+    settings = {"cycles": int(cycles), "method": cfg.method,
+                "learner": None if learner is None else dataclasses.asdict(learner)}
+    spans: list[tuple[int, int, int, int]] = []
+    tasks: list[Task] = []
+    for p, k in trials:
+        digest = file_sha256(Path(ds.root) / entries[(p, k)].file)
+        for a, b in itertools.pairwise(bounds):
+            spans.append((p, k, a, b))
+            tasks.append(Task(inputs={"dataset": path, "data_sha256": digest, "pair": p,
+                                      "trial": k, "Q": qg[a:b].tolist(),
+                                      "L": lg[a:b].tolist(), "c": cg[a:b].tolist()}))
     cells: list[tuple[int, int, str, str]] = []
     for p, k in trials:
         for role in ROLES:
             cells.append((p, k, role, ds.participant(p, role).id))
+    camp = run_campaign(sweep_task, tasks, settings, jobs=jobs, scheduler=scheduler,
+                        folder=campaign, progress=progress, clock=clock, label="sweep")
     rmse = np.full((len(cells), G), np.nan)
-    bar = _Progress(len(tasks), clock, progress)
-
-    def store(task: tuple[int, int, int, int], val: F64) -> None:
-        p, k, a, b = task
-        i = trials.index((p, k))
-        rmse[2 * i : 2 * i + 2, a:b] = val
-
-    def call(task: tuple[int, int, int, int]) -> tuple[Callable[..., F64], tuple[Any, ...]]:
-        p, k, a, b = task
-        return _task, (path, p, k, cycles, cfg.method, learner, qg[a:b], lg[a:b], cg[a:b])
-
-    if jobs == 1:
-        for task in tasks:
-            fn, args = call(task)
-            store(task, fn(*args))
-            bar.step()
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            pending: dict[Future[F64], tuple[int, int, int, int]] = {}
-            for task in tasks:
-                fn, args = call(task)
-                pending[pool.submit(fn, *args)] = task
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    store(pending.pop(fut), fut.result())
-                    bar.step()
-    res = SweepResult(Q=qg, L=lg, c=cg, cells=cells, rmse=rmse, elapsed_s=bar.elapsed())
-    if claim is not None:
-        write_output_bytes(claim, surface_csv_text(res).encode("utf-8"))
+    for (p, k, a, b), val in zip(spans, camp.ordered(), strict=True):
+        if val is not None:
+            i = trials.index((p, k))
+            rmse[2 * i : 2 * i + 2, a:b] = np.asarray(val["rmse_deg"], dtype=np.float64)
+    res = SweepResult(Q=qg, L=lg, c=cg, cells=cells, rmse=rmse, elapsed_s=camp.elapsed_s,
+                      campaign=camp)
+    if camp.ok:
+        text = surface_csv_text(res).encode("utf-8")
+        if campaign is not None:
+            campaign.write_output(SURFACE_NAME, text)
+        if claim is not None:
+            write_output_bytes(claim, text)
+    if campaign is not None:
+        campaign.write_output("summary.json", (json.dumps(
+            {**camp.summary_json(), "best": res.best() if camp.ok else None},
+            indent=1) + "\n").encode("utf-8"))
+        campaign.finish()
     return res
 
 
