@@ -67,6 +67,7 @@ __all__ = [
     "add_campaign_arguments",
     "campaign_exit",
     "canonical_json",
+    "check_scheduler",
     "file_sha256",
     "function_name",
     "run_campaign",
@@ -549,41 +550,53 @@ def _run_local(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings
     from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
+    # A dead worker process breaks the whole pool and fails every task it held. Only a task
+    # that was alone in the pool is known to have died: it counts an attempt. The others
+    # become suspects and are rerun one at a time (so the next death is attributed).
     queue = deque(todo)
+    suspects: deque[str] = deque()
     attempts: dict[str, int] = {}
-    while queue:
+    while queue or suspects:
         pool = ProcessPoolExecutor(max_workers=jobs)
         running: dict[Future[str], str] = {}
         broken = False
         try:
-            while queue or running:
-                while queue and not broken and len(running) < _AHEAD_PER_JOB * jobs:
-                    key = queue.popleft()
-                    t = by_key[key]
-                    try:
+            while (queue or suspects or running) and not broken:
+                if suspects:
+                    if not running:
+                        key = suspects.popleft()
+                        t = by_key[key]
                         running[pool.submit(_call, fn, t.inputs, settings, t.seed)] = key
-                    except BrokenProcessPool:
-                        queue.appendleft(key)
-                        broken = True
-                if not running:
-                    break
+                else:
+                    while queue and len(running) < _AHEAD_PER_JOB * jobs:
+                        key = queue.popleft()
+                        t = by_key[key]
+                        running[pool.submit(_call, fn, t.inputs, settings, t.seed)] = key
+                alone = len(running) == 1
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                if any(isinstance(f.exception(), BrokenProcessPool) for f in finished):
+                    broken = True
+                    finished, _ = wait(running)  # every future of a broken pool fails
                 for fut in finished:
                     key = running.pop(fut)
-                    try:
-                        text = fut.result()
-                    except BrokenProcessPool:  # a worker process died: every running task
-                        broken = True
+                    exc = fut.exception()
+                    if isinstance(exc, BrokenProcessPool):
+                        if not alone:
+                            suspects.append(key)
+                            continue
                         attempts[key] = attempts.get(key, 0) + 1
                         if attempts[key] >= max_attempts:
                             failed(key, f"worker process died ({attempts[key]} attempts)",
                                    attempts[key])
                         else:
-                            queue.appendleft(key)
-                    except CampaignTaskError as err:
-                        failed(key, str(err), attempts.get(key, 0) + 1)
+                            suspects.append(key)
+                    elif isinstance(exc, CampaignTaskError):
+                        failed(key, str(exc), attempts.get(key, 0) + 1)
+                    elif exc is not None:
+                        failed(key, _one_line(f"{type(exc).__name__}: {exc}"),
+                               attempts.get(key, 0) + 1)
                     else:
-                        done(key, text)
+                        done(key, fut.result())
         finally:
             pool.shutdown(wait=not broken and not running, cancel_futures=True)
 
@@ -606,16 +619,24 @@ def _check_reachable(address: str, timeout_s: float) -> None:
                          key="--scheduler") from None
 
 
-def _run_dask(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings: Any,
-              address: str, done: Callable[[str, str], None],
-              failed: Callable[[str, str, int], None], timeout_s: float) -> int:
+def check_scheduler(address: str, *, timeout_s: float = 10.0) -> None:
+    """Fail fast, before any work: an :class:`InputError` (one line, exit 2 at the CLI) when
+    the ``cluster`` extra is missing or nothing listens at the scheduler's address."""
     try:
-        from distributed import Client, as_completed
-        from distributed.scheduler import KilledWorker
+        import distributed  # noqa: F401
     except ImportError:
         raise InputError("--scheduler needs dask.distributed, which is not installed: "
                          "pip install \"exo_codmp[cluster]\"", key="--scheduler") from None
     _check_reachable(address, timeout_s)
+
+
+def _run_dask(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings: Any,
+              address: str, done: Callable[[str, str], None],
+              failed: Callable[[str, str, int], None], timeout_s: float) -> int:
+    check_scheduler(address, timeout_s=timeout_s)
+    from distributed import Client, as_completed
+    from distributed.scheduler import KilledWorker
+
     try:
         client = Client(address, timeout=f"{math.ceil(timeout_s)}s", set_as_default=False)
     except (OSError, ValueError, TimeoutError) as err:
@@ -636,7 +657,8 @@ def _run_dask(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings:
             names[fut] = key
             return fut
 
-        ac = as_completed([submit() for _ in range(min(window, len(queue)))])
+        ac = as_completed([submit() for _ in range(min(window, len(queue)))],
+                          loop=client.loop)
         for fut in ac:
             key = names.pop(fut)
             if fut.status == "finished":

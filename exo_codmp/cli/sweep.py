@@ -51,10 +51,12 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from exo_codmp.campaign import CampaignFolder, campaign_exit
+    from exo_codmp.campaign import CampaignFolder, campaign_exit, check_scheduler
     from exo_codmp.evaluation.sweep import SURFACE_NAME, parse_range, run_sweep
     from exo_codmp.runtime.clock import MonotonicClock
 
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)  # before any work
     Q = parse_range(args.Q, "Q")
     L = parse_range(args.L, "L")
     c = parse_range(args.c, "c")

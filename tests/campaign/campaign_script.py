@@ -1,0 +1,50 @@
+"""A campaign as a separate process (the client a test kills), exiting as the CLI would.
+
+python campaign_script.py FOLDER N (--jobs J | --scheduler ADDR) [--gated-from K] [--gate FILE]
+                          [--raise-at I]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from campaign_tasks import work
+
+from exo_codmp.campaign import CampaignFolder, Task, campaign_exit, run_campaign
+
+
+def tasks(n: int, gated_from: int | None, raise_at: int | None) -> list[Task]:
+    out = []
+    for i in range(n):
+        inp: dict[str, object] = {"i": i}
+        if gated_from is not None and i >= gated_from:
+            inp["gated"] = True
+        if raise_at is not None and i == raise_at:
+            inp["raise"] = True
+        out.append(Task(inputs=inp, seed=100 + i))
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("folder")
+    p.add_argument("n", type=int)
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--scheduler", default=None)
+    p.add_argument("--gated-from", type=int, default=None)
+    p.add_argument("--gate", default="")
+    p.add_argument("--raise-at", type=int, default=None)
+    a = p.parse_args()
+    folder = CampaignFolder.open(a.folder, command="test-campaign")
+    res = run_campaign(work, tasks(a.n, a.gated_from, a.raise_at),
+                       {"scale": 1.5, "gate": a.gate}, jobs=a.jobs, scheduler=a.scheduler,
+                       folder=folder, progress=sys.stderr, label="test")
+    folder.finish()
+    print(f"reused {res.reused} computed {res.computed} failed {len(res.failures)}",
+          file=sys.stderr)
+    return campaign_exit("test-campaign", res)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
