@@ -15,11 +15,22 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 
 
+def python_path() -> list[str]:
+    """What a client or worker process needs on its path: these tasks, and this checkout when
+    exo_codmp is imported from it (not when an installed, e.g. compiled, build is tested)."""
+    import exo_codmp
+
+    here = [str(HERE)]
+    if Path(exo_codmp.__file__).resolve().is_relative_to(REPO):
+        here.append(str(REPO))
+    return here
+
+
 def script_env() -> dict[str, str]:
-    """The environment of a client or worker process: this checkout and these tasks first."""
+    """The environment of a client or worker process (:func:`python_path` first)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(REPO), str(HERE)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        python_path() + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     return env
 
 
@@ -57,3 +68,15 @@ def records(folder: Path) -> dict[str, bytes]:
 def _tasks_importable(monkeypatch: pytest.MonkeyPatch) -> None:
     # local pool workers are forked and see sys.path; spawned ones (Dask nannies) read it too
     monkeypatch.syspath_prepend(str(HERE))
+
+
+@pytest.fixture(scope="session")
+def two_datasets(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Two small synthetic datasets (1 pair, 2 trials of 8 s; seeds 3 and 4)."""
+    from sim_bench.synth import SynthConfig, write_synth
+
+    root = tmp_path_factory.mktemp("campaign-data")
+    a, b = root / "a", root / "b"
+    write_synth(a, SynthConfig(pairs=1, trials=2, seed=3, duration_s=8.0))
+    write_synth(b, SynthConfig(pairs=1, trials=2, seed=4, duration_s=8.0))
+    return a, b

@@ -21,8 +21,8 @@ pytest.importorskip("distributed", reason="dask.distributed not installed (the c
 from campaign_tasks import work  # type: ignore[import-not-found]  # noqa: E402
 from conftest import (  # type: ignore[import-not-found]  # noqa: E402
     HERE,
-    REPO,
     poll,
+    python_path,
     records,
     run_script,
     start_script,
@@ -39,7 +39,7 @@ def scheduler() -> Iterator[str]:
     from distributed import LocalCluster
 
     old = os.environ.get("PYTHONPATH")
-    os.environ["PYTHONPATH"] = os.pathsep.join([str(REPO), str(HERE), *filter(None, [old])])
+    os.environ["PYTHONPATH"] = os.pathsep.join([*python_path(), *filter(None, [old])])
     sys.path.insert(0, str(HERE))
     cluster = LocalCluster(host="127.0.0.1", processes=True, n_workers=2, threads_per_worker=1,
                            dashboard_address=None, silence_logs=50)
@@ -92,6 +92,20 @@ def test_sweep_on_dask_matches_the_local_sweep(scheduler: str, tmp_path: Path,
     # the rerun reuses every task
     assert main([*args, "--scheduler", scheduler, "--campaign", str(tmp_path / "dask")]) == 0
     assert "2 tasks, 2 reused, 0 computed" in capsys.readouterr().err
+
+
+def test_cohort_fit_on_dask_matches_the_local_one(
+    scheduler: str, two_datasets: tuple[Path, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    a, b = two_datasets
+    assert main(["fit", str(a), str(b), "--out", str(tmp_path / "local"), "--quiet"]) == 0
+    assert main(["fit", str(b), str(a), "--out", str(tmp_path / "dask"), "--quiet",
+                 "--scheduler", scheduler]) == 0
+    capsys.readouterr()
+    assert records(tmp_path / "local") == records(tmp_path / "dask")
+    rows = sorted((tmp_path / "local" / "cohort.csv").read_text().splitlines())
+    assert rows == sorted((tmp_path / "dask" / "cohort.csv").read_text().splitlines())
 
 
 def test_resume_on_dask_after_the_client_is_killed(scheduler: str, tmp_path: Path) -> None:
