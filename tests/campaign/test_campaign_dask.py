@@ -18,8 +18,8 @@ import pytest
 
 pytest.importorskip("distributed", reason="dask.distributed not installed (the cluster extra)")
 
-from campaign_tasks import work  # type: ignore[import-not-found]  # noqa: E402
-from conftest import (  # type: ignore[import-not-found]  # noqa: E402
+from campaign_tasks import work  # type: ignore[import-not-found]
+from conftest import (  # type: ignore[import-not-found]
     HERE,
     poll,
     python_path,
@@ -28,8 +28,8 @@ from conftest import (  # type: ignore[import-not-found]  # noqa: E402
     start_script,
 )
 
-from exo_codmp.campaign import CampaignFolder, Task, run_campaign  # noqa: E402
-from exo_codmp.cli import main  # noqa: E402
+from exo_codmp.campaign import CampaignFolder, Task, run_campaign
+from exo_codmp.cli import main
 
 SETTINGS = {"scale": 1.5, "gate": ""}
 

@@ -46,9 +46,10 @@ def test_results_are_assembled_by_key_in_any_order(tmp_path: Path) -> None:
     for t, r in zip(tasks, one.ordered(), strict=True):
         assert r == _direct(t.inputs["i"], t.seed)
     # a key names the function, the settings, the inputs and the seed
-    k = task_key("m:f", {"a": 1}, {"i": 1}, 0)
-    assert len({k, task_key("m:g", {"a": 1}, {"i": 1}, 0), task_key("m:f", {"a": 2}, {"i": 1}, 0),
-                task_key("m:f", {"a": 1}, {"i": 2}, 0), task_key("m:f", {"a": 1}, {"i": 1}, 1)}) == 5
+    variants = [("m:f", {"a": 1}, {"i": 1}, 0), ("m:g", {"a": 1}, {"i": 1}, 0),
+                ("m:f", {"a": 2}, {"i": 1}, 0), ("m:f", {"a": 1}, {"i": 2}, 0),
+                ("m:f", {"a": 1}, {"i": 1}, 1)]
+    assert len({task_key(*v) for v in variants}) == 5
     assert canonical_json({"b": 0.1, "a": [1, 2]}) == '{"a":[1,2],"b":0.1}'
 
 
