@@ -646,35 +646,40 @@ def _run_dask(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings:
     try:
         workers = len(client.scheduler_info().get("workers", {}))
         queue = deque(todo)
-        names: dict[Any, str] = {}
+        names: dict[str, str] = {}  # the scheduler's task name -> the campaign's key
         window = max(_DASK_WINDOW, 4 * workers)
 
-        def submit() -> Any:
-            key = queue.popleft()
-            t = by_key[key]
-            fut = client.submit(_call, fn, t.inputs, settings, t.seed,
-                                key=f"exo-codmp-{key[:24]}-{nonce}", pure=False, retries=0)
-            names[fut] = key
-            return fut
+        def submit(n: int) -> list[Any]:
+            """Submit the next ``n`` tasks in one message (client.map)."""
+            ks = [queue.popleft() for _ in range(min(n, len(queue)))]
+            if not ks:
+                return []
+            ts = [by_key[k] for k in ks]
+            futs = client.map(_call, [fn] * len(ks), [t.inputs for t in ts],
+                              [settings] * len(ks), [t.seed for t in ts],
+                              key=[f"exo-codmp-{k[:24]}-{nonce}" for k in ks], pure=False,
+                              retries=0)
+            for f, k in zip(futs, ks, strict=True):
+                names[str(f.key)] = k
+            return list(futs)
 
-        ac = as_completed([submit() for _ in range(min(window, len(queue)))],
-                          loop=client.loop)
-        for fut in ac:
-            key = names.pop(fut)
-            if fut.status == "finished":
-                done(key, fut.result())
-            else:
-                exc = fut.exception()
-                if isinstance(exc, KilledWorker):
+        ac = as_completed(submit(window), loop=client.loop, with_results=True,
+                          raise_errors=False)
+        for batch in ac.batches():
+            for fut, value in batch:
+                key = names.pop(str(fut.key))
+                if isinstance(value, str):
+                    done(key, value)
+                elif isinstance(value, KilledWorker):
                     failed(key, "worker died while running it (the scheduler's "
                            "allowed-failures exhausted)", 0)
-                elif isinstance(exc, CampaignTaskError):
-                    failed(key, str(exc), 1)
+                elif isinstance(value, CampaignTaskError):
+                    failed(key, str(value), 1)
                 else:
-                    failed(key, _one_line(f"{type(exc).__name__}: {exc}"), 1)
-            fut.release()
-            if queue:
-                ac.add(submit())
+                    failed(key, _one_line(f"{type(value).__name__}: {value}"), 1)
+                fut.release()
+            for f in submit(len(batch)):
+                ac.add(f)
     finally:
         client.close()
     return workers

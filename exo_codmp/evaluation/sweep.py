@@ -215,7 +215,7 @@ def surface_csv_text(res: SweepResult) -> str:
 
 #: Grid points per task: the grid is cut into chunks of this size (independent of where the
 #: tasks run, so a campaign has the same tasks, keys and results on any number of workers).
-CHUNK_POINTS = 256
+CHUNK_POINTS = 2048
 #: The surface's name inside a campaign folder.
 SURFACE_NAME = "surface.csv"
 
