@@ -158,6 +158,14 @@ def test_every_command_and_option_explains_itself(walk: Walk) -> None:
     print(f"\nchecked {len(walk.commands)} commands and {len(walk.options)} options")
 
 
+def test_the_campaign_options_are_there(walk: Walk) -> None:
+    """The campaign layer's options (docs/campaigns.md) on the commands that run campaigns."""
+    for opt in ("exo-codmp sweep --jobs", "exo-codmp sweep --scheduler",
+                "exo-codmp sweep --campaign", "exo-codmp fit --cohort", "exo-codmp fit --jobs",
+                "exo-codmp fit --scheduler", "exo-codmp fit --quiet"):
+        assert opt in walk.options, opt
+
+
 def _checker_finds(parser: argparse.ArgumentParser) -> list[str]:
     w = Walk()
     _walk("x", parser, w)
