@@ -88,6 +88,7 @@ _RECORD_MAX_BYTES = 64 * 1024 * 1024
 #: Tasks submitted ahead of the results (per local process; at least this many on Dask).
 _AHEAD_PER_JOB = 2
 _DASK_WINDOW = 1024
+_DASK_REFILL = 256
 #: Failures named one by one on stderr (the rest are counted).
 _SHOWN_FAILURES = 10
 
@@ -305,6 +306,7 @@ class CampaignFolder:
 
     claim: OutputClaim
     removed: int = 0
+    _lock_fd: int | None = None
 
     @property
     def path(self) -> Path:
@@ -336,8 +338,10 @@ class CampaignFolder:
         if self.claim.state in ("absent", "empty", "foreign"):
             self.claim.make_room()
             root.mkdir(parents=True, exist_ok=False)
+            self._lock()
             tdir.mkdir()
         else:  # ours: complete or unfinished
+            self._lock()
             old = _read_json(root / CAMPAIGN_FILE)
             old_fn = old.get("function") if isinstance(old, dict) else None
             old_settings = old.get("settings") if isinstance(old, dict) else None
@@ -382,6 +386,27 @@ class CampaignFolder:
     def finish(self) -> None:
         """List every file in the manifest: the folder is a complete output of the command."""
         write_manifest(self.claim)
+        self.release()
+
+    def _lock(self) -> None:
+        """One campaign at a time in a folder: an advisory lock on the folder itself (released
+        when the process ends, however it ends)."""
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise InputError("another campaign is running in this folder; wait for it to end "
+                             "or give another path", source=str(self.path)) from None
+        self._lock_fd = fd
+
+    def release(self) -> None:
+        """Release the folder's lock (done by :meth:`finish`)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
 
 def _record_bytes(key: str, task: Task, result_text: str) -> bytes:
@@ -663,23 +688,29 @@ def _run_dask(fn: TaskFn, todo: list[str], by_key: Mapping[str, Task], settings:
                 names[str(f.key)] = k
             return list(futs)
 
-        ac = as_completed(submit(window), loop=client.loop, with_results=True,
-                          raise_errors=False)
+        ac = as_completed(submit(window), loop=client.loop)
         for batch in ac.batches():
-            for fut, value in batch:
+            finished = [f for f in batch if f.status == "finished"]
+            values = client.gather(finished) if finished else []  # one round trip
+            for fut, value in zip(finished, values, strict=True):
+                done(names.pop(str(fut.key)), value)
+            for fut in batch:
+                if fut.status == "finished":
+                    continue
                 key = names.pop(str(fut.key))
-                if isinstance(value, str):
-                    done(key, value)
-                elif isinstance(value, KilledWorker):
+                exc = fut.exception()
+                if isinstance(exc, KilledWorker):
                     failed(key, "worker died while running it (the scheduler's "
                            "allowed-failures exhausted)", 0)
-                elif isinstance(value, CampaignTaskError):
-                    failed(key, str(value), 1)
+                elif isinstance(exc, CampaignTaskError):
+                    failed(key, str(exc), 1)
                 else:
-                    failed(key, _one_line(f"{type(value).__name__}: {value}"), 1)
-                fut.release()
-            for f in submit(len(batch)):
-                ac.add(f)
+                    failed(key, _one_line(f"{type(exc).__name__}: {exc}"), 1)
+            del batch, finished, values  # the futures go: the scheduler forgets their results
+            room = window - len(names)  # refilled in batches of at least _DASK_REFILL
+            if queue and (room >= _DASK_REFILL or len(queue) <= room):
+                for f in submit(room):
+                    ac.add(f)
     finally:
         client.close()
     return workers

@@ -172,3 +172,20 @@ def test_the_local_path_never_imports_dask() -> None:
     out = subprocess.run([sys.executable, "-c", code], env=script_env(), capture_output=True,
                          text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_one_campaign_at_a_time_in_a_folder(tmp_path: Path) -> None:
+    folder, gate = tmp_path / "camp", tmp_path / "gate"
+    proc = start_script(folder, 4, "--jobs", "2", "--gated-from", "1", "--gate", str(gate))
+    try:
+        poll(lambda: len(records(folder)) >= 1 if (folder / "tasks").is_dir() else False,
+             "1 result on disk")
+        second = CampaignFolder.open(folder, command="test-campaign")
+        with pytest.raises(InputError, match="another campaign is running in this folder"):
+            run_campaign(work, _tasks(4), SETTINGS, folder=second)
+        assert len(records(folder)) == 1  # the second one changed nothing
+    finally:
+        gate.write_text("open\n")
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert len(records(folder)) == 4
