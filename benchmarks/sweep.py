@@ -2,7 +2,8 @@
 
 Target (issue 3 item 7): <= 60 s on this 2-core machine with ``--jobs 2``.
 
-    python3 benchmarks/sweep.py [--jobs 2] [--repeats 1] [--method paper]
+    python3 benchmarks/sweep.py [--jobs 2 | --scheduler tcp://HOST:PORT] [--repeats 1]
+                                [--method paper]
 
 Prints a table and one JSON object per line: ``name``, ``median_us`` (wall time per grid
 combination, median over repeats), ``total_s`` (median wall time of the whole sweep),
@@ -31,6 +32,7 @@ GRID = {"Q": "0.5:0.95:0.05", "L": "0.02:0.2:0.02", "c": "0.0:0.45:0.05"}
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--scheduler", default=None, help="a running Dask scheduler instead")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--method", default="paper", choices=("paper", "improved"))
     ap.add_argument("--seed", type=int, default=0)
@@ -45,12 +47,14 @@ def main() -> int:
         for _ in range(args.repeats):
             t0 = time.perf_counter()
             res = run_sweep(data, grid["Q"], grid["L"], grid["c"], method=args.method,
-                            jobs=args.jobs, clock=MonotonicClock(), progress=sys.stderr,
+                            jobs=args.jobs, scheduler=args.scheduler, clock=MonotonicClock(),
+                            progress=sys.stderr,
                             out=Path(tmp) / "surface.csv")
             totals.append(time.perf_counter() - t0)
             best = res.best()
     total = statistics.median(totals)
-    row = {"name": f"sweep_{n}_{args.method}_jobs{args.jobs}",
+    where = "dask" if args.scheduler else f"jobs{args.jobs}"
+    row = {"name": f"sweep_{n}_{args.method}_{where}",
            "median_us": round(total / n * 1e6, 1), "total_s": round(total, 3),
            "combinations": n, "jobs": args.jobs, "trials": 6, "repeats": args.repeats,
            "target_total_s": 60.0, "best": best}
