@@ -335,16 +335,18 @@ class CampaignFolder:
         root = self.path
         tdir = root / TASKS_DIR
         reusable: dict[str, str] = {}
-        if self.claim.state in ("absent", "empty", "foreign"):
+        old = _read_json(root / CAMPAIGN_FILE) if self.claim.state == "ours" else None
+        if not (isinstance(old, dict) and old.get("format") == CAMPAIGN_FORMAT):
+            # absent, empty, foreign (forced) or the command's own output that is not a
+            # campaign (a single-dataset fit): the contract makes room, the campaign starts
             self.claim.make_room()
             root.mkdir(parents=True, exist_ok=False)
             self._lock()
             tdir.mkdir()
-        else:  # ours: complete or unfinished
+        else:  # our campaign: complete or unfinished
             self._lock()
-            old = _read_json(root / CAMPAIGN_FILE)
-            old_fn = old.get("function") if isinstance(old, dict) else None
-            old_settings = old.get("settings") if isinstance(old, dict) else None
+            old_fn = old.get("function")
+            old_settings = old.get("settings")
             wanted = set(keys)
             tdir.mkdir(exist_ok=True)
             for name in sorted(os.listdir(tdir)):

@@ -62,6 +62,15 @@ def test_a_cohort_fit_never_replaces_a_single_fit_or_a_foreign_folder(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--force" in err
     assert (mine / "NOTES.txt").read_text() == "my notes\n" and len(list(mine.iterdir())) == 1
+    # a single fit's own output is fit's: a cohort fit replaces it, nothing of it is left
+    single = tmp_path / "single"
+    assert main(["fit", str(a), "--out", str(single), "--no-plots"]) == 0
+    assert (single / "models").is_dir()
+    assert main(["fit", str(a), str(b), "--out", str(single), "--quiet"]) == 0
+    capsys.readouterr()
+    assert sorted(p.name for p in single.iterdir()) == [
+        ".exo-codmp-manifest.json", "campaign.json", "cohort.csv", "cohort.json",
+        "summary.json", "tasks"]
 
 
 def test_sweep_campaign_folder_holds_the_plain_surface(
