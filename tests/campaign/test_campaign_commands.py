@@ -104,7 +104,7 @@ def test_ctrl_c_keeps_the_finished_tasks_and_the_rerun_completes(
     import subprocess
     import sys
 
-    from conftest import poll, records, script_env  # type: ignore[import-not-found]
+    from campaign_helpers import poll, records, script_env  # type: ignore[import-not-found]
 
     a, _ = two_datasets
     grid = ["--Q", "0.5:0.95:0.01", "--L", "0.02:0.1:0.02", "--c", "0:0.45:0.05"]  # 2300 points

@@ -18,8 +18,7 @@ import pytest
 
 pytest.importorskip("distributed", reason="dask.distributed not installed (the cluster extra)")
 
-from campaign_tasks import work  # type: ignore[import-not-found]
-from conftest import (  # type: ignore[import-not-found]
+from campaign_helpers import (  # type: ignore[import-not-found]
     HERE,
     poll,
     python_path,
@@ -27,6 +26,7 @@ from conftest import (  # type: ignore[import-not-found]
     run_script,
     start_script,
 )
+from campaign_tasks import work  # type: ignore[import-not-found]
 
 from exo_codmp.campaign import CampaignFolder, Task, run_campaign
 from exo_codmp.cli import main

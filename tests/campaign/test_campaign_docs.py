@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("distributed", reason="dask.distributed not installed (the cluster extra)")
 
-from conftest import REPO, poll, script_env  # type: ignore[import-not-found]
+from campaign_helpers import REPO, poll, script_env  # type: ignore[import-not-found]
 
 DOC = REPO / "docs" / "campaigns.md"
 

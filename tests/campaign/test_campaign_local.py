@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from campaign_helpers import poll, records, run_script, start_script  # type: ignore[import-not-found]
 from campaign_tasks import work  # type: ignore[import-not-found]
-from conftest import poll, records, run_script, start_script  # type: ignore[import-not-found]
 
 from exo_codmp.campaign import (
     CampaignFolder,
@@ -167,7 +167,7 @@ def test_the_local_path_never_imports_dask() -> None:
             "from campaign_tasks import work; "
             "run_campaign(work, [Task({'i': 1})], {'scale': 1.0}, jobs=2); "
             "print(any(m.split('.')[0] in ('dask', 'distributed') for m in sys.modules))")
-    from conftest import script_env  # type: ignore[import-not-found]
+    from campaign_helpers import script_env  # type: ignore[import-not-found]
 
     out = subprocess.run([sys.executable, "-c", code], env=script_env(), capture_output=True,
                          text=True, timeout=60)
