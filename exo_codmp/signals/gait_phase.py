@@ -18,8 +18,13 @@ from exo_codmp.signals.heelstrike import HeelStrikeDetector
 from exo_codmp.userfiles import finite_float, finite_int
 
 __all__ = [
+    "SOURCE_HEEL",
+    "SOURCE_NONE",
+    "SOURCE_STOPPED",
+    "SOURCE_THIGH",
     "TWO_PI",
     "GaitClock",
+    "GaitPhaseEstimator",
     "StrideMeanClock",
     "ThighPhaseEstimator",
     "phase_difference",
@@ -165,8 +170,8 @@ class ThighPhaseEstimator:
     while the thigh's half-range is below ``min_amplitude_rad``, and once 1.5 strides have
     passed without a heel strike (the gait stopped). The phase rate
     ``omega`` (rad/s) is the first-order low-pass (``rate_time_constant_s``) of the estimate's
-    own increments, bounded to [0.6, 1.6] x the heel-strike rate; below 0.75 x that rate the
-    estimate is withheld too (the thigh is slowing to a stop).
+    own increments, bounded to [0.6, 1.6] x the heel-strike rate; below ``slow_ratio`` (0.75)
+    x that rate the estimate is withheld too (the thigh is slowing to a stop).
 
     Plain floats and preallocated lists: :meth:`update` is an ``atan2``, one table read and a
     few accumulations; the per-stride learning (:meth:`heel_strike`) loops over the bins.
@@ -187,6 +192,9 @@ class ThighPhaseEstimator:
         Smallest thigh half-range (rad) for which the portrait is trusted.
     max_stride_change:
         Relative stride-to-stride change above which a stride is not learned from.
+    slow_ratio:
+        The estimate is withheld while its rate is below this fraction of the heel-strike
+        rate (the thigh slowing to a stop; 0.6 or less never withholds: the rate's bound).
     """
 
     def __init__(
@@ -199,6 +207,7 @@ class ThighPhaseEstimator:
         leak_rad_s: float = 0.5,
         min_amplitude_rad: float = math.radians(4.0),
         max_stride_change: float = 0.3,
+        slow_ratio: float = 0.75,
     ) -> None:
         finite_int(n_bins, "n_bins", lo=8, hi=1024)
         finite_int(min_strides, "min_strides", lo=1)
@@ -206,7 +215,8 @@ class ThighPhaseEstimator:
                            ("rate_time_constant_s", rate_time_constant_s, 10.0),
                            ("leak_rad_s", leak_rad_s, 10.0),
                            ("min_amplitude_rad", min_amplitude_rad, 1.0),
-                           ("max_stride_change", max_stride_change, 1.0)):
+                           ("max_stride_change", max_stride_change, 1.0),
+                           ("slow_ratio", slow_ratio, 1.0)):
             finite_float(v, key, lo=0.0, lo_open=True, hi=hi)
         self.n_bins = n_bins
         self.learn_rate = float(learn_rate)
@@ -215,6 +225,7 @@ class ThighPhaseEstimator:
         self.leak_rad_s = float(leak_rad_s)
         self.min_amplitude_rad = float(min_amplitude_rad)
         self.max_stride_change = float(max_stride_change)
+        self.slow_ratio = float(slow_ratio)
         self._bins_per_rad = n_bins / TWO_PI
         self._k_dt = math.nan
         self._k = 0.0
@@ -229,7 +240,7 @@ class ThighPhaseEstimator:
         self.ready = False
         w = TWO_PI / period_s
         self.omega_rad_s = w
-        self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, 0.75 * w
+        self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, self.slow_ratio * w
         self.phase = math.nan
         self.theta = math.nan
         self.half_range_rad = 0.0
@@ -296,7 +307,7 @@ class ThighPhaseEstimator:
                       and self.half_range_rad >= self.min_amplitude_rad)
         if math.isfinite(period_s) and period_s > 0.0:
             w = TWO_PI / period_s
-            self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, 0.75 * w
+            self._w_lo, self._w_hi, self._w_slow = 0.6 * w, 1.6 * w, self.slow_ratio * w
             if not self.ready:
                 self.omega_rad_s = w
         if not self.ready:
@@ -350,10 +361,14 @@ class ThighPhaseEstimator:
             for s in range(1, gap):
                 table[(b0 + s) % nb] = wrap_pi(table[b0] + d * s / gap)
 
-    def update(self, t_s: float, dt_s: float, hip_rad: float) -> float:
+    def update(self, t_s: float, dt_s: float, hip_rad: float, coast: bool = False) -> float:
         """One sample of the thigh angle (rad) at ``t_s`` (s), ``dt_s`` (s) after the last;
         the phase (rad, in [0, 2 pi)) when :attr:`ready`, else NaN (also for a non-finite
-        input, which also keeps the running stride out of the map)."""
+        input, which also keeps the running stride out of the map).
+
+        ``coast`` (the heel sensor is lost): no heel strikes are expected, so the estimate is
+        not withheld for a late strike; the samples are not learned from (no strike will label
+        them) and the map and thigh statistics stay as last learned."""
         if not hip_rad - hip_rad == 0.0:  # NaN or infinite
             self._clean = False
             self.phase = math.nan
@@ -385,11 +400,13 @@ class ThighPhaseEstimator:
         if b >= nb:
             b = nb - 1
         d = t_s - self._t0
-        if d > self._overdue:  # no heel strike for 1.5 strides: the gait stopped
+        if coast:
+            self._clean = False
+        elif d > self._overdue:  # no heel strike for 1.5 strides: the gait stopped
             self._clean = False
             self.phase = math.nan
             return math.nan
-        if d < self._half_stride:
+        elif d < self._half_stride:
             self._n_lo[b] += 1
             self._t_lo[b] += d
             self._t2_lo[b] += d * d
@@ -424,3 +441,214 @@ class ThighPhaseEstimator:
             self._clean = False
             return math.nan
         return ph
+
+
+#: Where :attr:`GaitPhaseEstimator.source` says the phase came from.
+SOURCE_NONE = 0     # no heel strike seen yet: the phase runs from :meth:`reset` (a guess)
+SOURCE_HEEL = 1     # anchored at heel strikes, the rate from strikes only (no thigh phase)
+SOURCE_THIGH = 2    # anchored at heel strikes and corrected by the thigh phase portrait
+SOURCE_STOPPED = 3  # no strike for too long: held just below 2 pi (standing, stopping)
+
+
+#: The thigh portrait's options in :class:`GaitPhaseEstimator` (chosen with the filter's
+#: on the tuning data, docs/phase.md); ``thigh_options`` overrides them one by one.
+THIGH_DEFAULTS: dict[str, Any] = {"n_bins": 32, "learn_rate": 0.2, "slow_ratio": 0.55}
+
+
+class GaitPhaseEstimator:
+    """The gait phase an exoskeleton uses: a Kalman filter over phase and phase rate, anchored
+    at heel strikes and corrected by the thigh IMU's phase portrait.
+
+    The state is the phase since the last heel strike ``phi`` (rad, 2 pi at the next strike)
+    and its rate ``omega`` (rad/s), with covariance ``P``. Per sample:
+
+    - predict: ``phi += omega dt``, ``P = F P F' + diag(q_phase, q_rate) dt``;
+    - the thigh (:class:`ThighPhaseEstimator`, when learned and within ``max_dev`` of a cycle
+      of the filter's phase): a measurement of ``phi`` with variance
+      ``thigh_sigma^2 * thigh_corr_s / dt`` (its errors are correlated over about
+      ``thigh_corr_s``: the per-sample variance is scaled so that the information per second
+      does not depend on the sample rate);
+    - a confirmed heel strike (the detector reports its time ``t_hs``, a little in the past):
+      a measurement ``phi(t_hs) = 2 pi`` with standard deviation ``strike_sigma`` (rad); the
+      phase is then restarted: ``phi -= 2 pi``. The rate learns from the phase error at the
+      strike through ``P``'s cross term, so a cadence step is mostly absorbed in one stride.
+
+    The output is ``phi`` in [0, 2 pi), held just below 2 pi while a strike is late (so the
+    next strike restarts at 0, like :class:`GaitClock`). The rate is bounded to [0.5, 2] x
+    the heel clock's (:class:`StrideMeanClock`, mean of ``stride_window`` strides) rate.
+
+    Behaviour (``docs/phase.md``):
+
+    - starting: before the first heel strike the phase runs at the assumed period from
+      :meth:`reset` (``source`` :data:`SOURCE_NONE`); the first strike sets ``phi`` to the
+      time since it; the thigh joins from its ``min_strides``-th learned stride on;
+    - standing / stopping: no heel strike (a loaded foot never arms the detector) and the
+      thigh stills (its estimate is withheld below 0.75 x the stride rate or after 1.5
+      strides without a strike); once ``stop_strides`` stride periods pass without a strike
+      the phase holds just below 2 pi (:data:`SOURCE_STOPPED`) and the rate returns to the
+      heel clock's; the next strike restarts the phase at 0;
+    - thigh lost (NaN, or no IMU): heel strikes alone (:data:`SOURCE_HEEL`), the rate from
+      the strikes; the stride in progress is not learned into the thigh's map;
+    - heel sensor lost (non-finite heel force for longer than ``heel_lost_s``): the thigh
+      coasts on its last map and statistics and the filter follows it alone, the phase
+      wrapping at 2 pi by itself; without a learned thigh the phase holds.
+
+    Plain floats, no allocation per sample; :meth:`update` costs a few microseconds.
+
+    Parameters
+    ----------
+    period_s:
+        Stride period assumed before two strikes (s).
+    stride_window:
+        Strides averaged by the heel clock (the rate bounds and the stop rule).
+    thigh:
+        Use the thigh (False: heel strikes only).
+    thigh_options:
+        Keyword options of :class:`ThighPhaseEstimator` (over :data:`THIGH_DEFAULTS`).
+    thigh_sigma:
+        Standard deviation of the thigh phase's error (rad).
+    thigh_corr_s:
+        Correlation time of the thigh phase's error (s).
+    strike_sigma:
+        Standard deviation of a heel strike's phase (rad).
+    q_phase, q_rate:
+        Process noise densities of the phase (rad^2/s) and of the rate (rad^2/s^3).
+    max_dev:
+        Largest distance (fraction of a cycle) of the thigh phase from the filter's for the
+        thigh to be used.
+    stop_strides:
+        Stride periods without a strike after which the gait counts as stopped.
+    heel_lost_s:
+        Time of non-finite heel force after which the heel sensor counts as lost (s).
+    """
+
+    def __init__(self, period_s: float, *, stride_window: int = 2, thigh: bool = True,
+                 thigh_options: dict[str, Any] | None = None, thigh_sigma: float = 0.4,
+                 thigh_corr_s: float = 0.1, strike_sigma: float = 0.05,
+                 q_phase: float = 0.01, q_rate: float = 3.0, max_dev: float = 0.25,
+                 stop_strides: float = 1.5, heel_lost_s: float = 0.1) -> None:
+        self.clock = StrideMeanClock(period_s, window=finite_int(
+            stride_window, "stride_window", lo=1, hi=8))
+        self.thigh: ThighPhaseEstimator | None = (
+            ThighPhaseEstimator(**{**THIGH_DEFAULTS, **(thigh_options or {})}) if thigh
+            else None)
+        pos = {"lo": 0.0, "lo_open": True}
+        self.thigh_sigma = finite_float(thigh_sigma, "thigh_sigma", **pos)
+        self.thigh_corr_s = finite_float(thigh_corr_s, "thigh_corr_s", **pos)
+        self.strike_sigma = finite_float(strike_sigma, "strike_sigma", **pos)
+        self.q_phase = finite_float(q_phase, "q_phase", lo=0.0)
+        self.q_rate = finite_float(q_rate, "q_rate", lo=0.0)
+        self.max_dev = finite_float(max_dev, "max_dev", lo=0.0, lo_open=True, hi=0.5)
+        self.stop_strides = finite_float(stop_strides, "stop_strides", lo=1.0)
+        self.heel_lost_s = finite_float(heel_lost_s, "heel_lost_s", lo=0.0)
+        self._max_dev_rad = TWO_PI * self.max_dev
+        self._r_thigh = self.thigh_sigma ** 2 * self.thigh_corr_s
+        self._r_strike = self.strike_sigma ** 2
+        self.reset(0.0)
+
+    def reset(self, t_s: float) -> None:
+        """Start again at ``t_s`` (s): no strikes, the thigh map forgotten."""
+        clock = self.clock
+        clock.reset(t_s)
+        if self.thigh is not None:
+            self.thigh.reset(clock.period_s)
+        self.omega_rad_s = TWO_PI / clock.period_s
+        self._phi = 0.0
+        w = 0.25 * self.omega_rad_s
+        self._p00, self._p01, self._p11 = 0.0, 0.0, w * w
+        self._t_last_strike = float(t_s)
+        self.phase_rad = 0.0
+        self.thigh_phase_rad = math.nan
+        self.strike = False
+        self.source = SOURCE_NONE
+        self.heel_lost = False
+        self._heel_nan_since = math.nan
+
+    @property
+    def period_s(self) -> float:
+        """The heel clock's stride estimate (s)."""
+        return self.clock.period_s
+
+    def _measure(self, innovation: float, r: float) -> None:
+        """Kalman update with a measurement of the phase (H = [1, 0])."""
+        p00, p01 = self._p00, self._p01
+        s = p00 + r
+        k0 = p00 / s
+        k1 = p01 / s
+        self._phi += k0 * innovation
+        self.omega_rad_s += k1 * innovation
+        self._p00 = p00 - k0 * p00
+        self._p01 = p01 - k0 * p01
+        self._p11 -= k1 * p01
+
+    def update(self, t_s: float, dt_s: float, heel_force_n: float, thigh_rad: float) -> float:
+        """One sample: heel (or insole) force (N) and thigh angle (rad, flexion positive) at
+        ``t_s`` (s), ``dt_s`` (s) after the last; the phase (rad, in [0, 2 pi))."""
+        if not dt_s > 0.0 or dt_s == math.inf:
+            dt_s = 0.0
+        clock = self.clock
+        _, strike = clock.update(t_s, heel_force_n)
+        self.strike = strike
+        if heel_force_n - heel_force_n == 0.0:
+            self._heel_nan_since = math.nan
+            self.heel_lost = False
+        elif self._heel_nan_since != self._heel_nan_since:
+            self._heel_nan_since = t_s
+        elif t_s - self._heel_nan_since > self.heel_lost_s:
+            self.heel_lost = True
+        # predict
+        w = self.omega_rad_s
+        self._phi += w * dt_s
+        p01 = self._p01
+        p11 = self._p11
+        self._p00 += dt_s * (2.0 * p01 + dt_s * p11 + self.q_phase)
+        self._p01 = p01 + dt_s * p11
+        self._p11 = p11 + dt_s * self.q_rate
+        src = SOURCE_HEEL
+        w_clock = TWO_PI / clock.period_s
+        if strike:
+            hs = clock.last_strike_s
+            if clock.strikes == 1:  # the first strike: the phase is the time since it
+                self._phi = w * (t_s - hs)
+                self._p00 = self._r_strike
+                self._p01 = 0.0
+            else:  # phi(t_hs) = 2 pi, then a new stride
+                lag = t_s - hs
+                self._measure(TWO_PI - (self._phi - w * lag), self._r_strike)
+                self._phi -= TWO_PI
+            self._t_last_strike = hs
+        thigh = self.thigh
+        if thigh is not None:
+            if strike:
+                thigh.heel_strike(clock.last_strike_s, clock.period_s)
+            hph = thigh.update(t_s, dt_s, thigh_rad, coast=self.heel_lost)
+            self.thigh_phase_rad = hph
+            if hph == hph and dt_s > 0.0:
+                d = phase_difference(hph - (self._phi % TWO_PI))
+                if self.heel_lost or abs(d) <= self._max_dev_rad:
+                    self._measure(d, self._r_thigh / dt_s)
+                    src = SOURCE_THIGH
+        if clock.strikes == 0 and not self.heel_lost:
+            src = SOURCE_NONE
+        # bounds of the rate and the phase
+        w = self.omega_rad_s
+        if w < 0.5 * w_clock:
+            self.omega_rad_s = 0.5 * w_clock
+        elif w > 2.0 * w_clock:
+            self.omega_rad_s = 2.0 * w_clock
+        phi = self._phi
+        if self.heel_lost:
+            if phi >= TWO_PI or phi < 0.0:
+                phi %= TWO_PI
+                self._phi = phi
+        else:
+            if phi < 0.0:
+                phi = self._phi = 0.0
+            if t_s - self._t_last_strike > self.stop_strides * clock.period_s:
+                src = SOURCE_STOPPED
+                self.omega_rad_s = w_clock
+            if phi >= TWO_PI:
+                phi = math.nextafter(TWO_PI, 0.0)
+        self.source = src
+        self.phase_rad = phi
+        return phi
