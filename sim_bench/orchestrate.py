@@ -107,7 +107,7 @@ class TruthLog:
     :meth:`arrays` gives the :attr:`names` columns as float64 arrays."""
 
     names = ("t_s", "knee_exo_rad", "knee_human_rad", "interaction_nm", "actuator_torque_nm",
-             "gait_cycles", "walker_knee_ref_rad")
+             "gait_cycles", "walker_knee_ref_rad", "walker_phase_rad")
 
     def __init__(self, n: int) -> None:
         self.n = 0

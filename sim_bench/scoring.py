@@ -107,6 +107,7 @@ def summarize(scenario: Any, ctl_summary: dict[str, Any], cols: dict[str, np.nda
     out.update(_safe_stop(cols, actuator_timeout_s,
                           applied if truth_aligned else np.zeros(0)))
     out.update(cadence_recovery(scenario, per_cycle, starts))
+    out.update(phase_scores(scenario, cols, tr) if truth_aligned else _NO_PHASE)
     out.update(_fault_reaction(scenario, cols, s["faults_detected"]))
     nan_faults = [f for f in scenario.faults if f.kind == "sensor_nan"]
     if nan_faults:
@@ -117,6 +118,52 @@ def summarize(scenario: Any, ctl_summary: dict[str, Any], cols: dict[str, np.nda
         out["zero_torque_after_fault"] = bool(faulted.size) and bool(
             np.all(cmd[faulted[0]:][st_all[faulted[0]:] == 4] == 0.0))
     return out
+
+
+#: The phase fields of a run without a shared truth clock (two processes).
+_NO_PHASE: dict[str, Any] = {"phase_rmse_pct": None, "phase_steady_rmse_pct": None,
+                             "phase_after_change_rmse_pct": None,
+                             "phase_recovery_strides": None, "reference_phase_rmse_pct": None}
+
+
+def phase_scores(scenario: Any, cols: dict[str, np.ndarray], truth: dict[str, np.ndarray]
+                 ) -> dict[str, Any]:
+    """The gait-phase estimator against the walker's true phase (docs/phase.md).
+
+    The estimator (:class:`exo_codmp.signals.gait_phase.GaitPhaseEstimator`, default options)
+    is run causally over what the controller recorded of its sensors (the heel force and the
+    thigh angle, tick by tick, the same samples its own estimator saw) and scored against the
+    walker's phase (truth row k: the walker after the step that follows tick k), strides
+    delimited by the walker's heel strikes, the strides in progress at the scenario's cadence
+    events as the changes (:func:`exo_codmp.signals.phase_metrics.phase_error_report`).
+    ``reference_phase_rmse_pct``: the same RMSE of the phase the reference generator played
+    (the DMP phase, locked to its own estimate: it lags by the lock).
+    """
+    from exo_codmp.signals.gait_phase import GaitPhaseEstimator
+    from exo_codmp.signals.phase_metrics import phase_error_report, run_estimator
+
+    n = min(len(cols["time_s"]), len(truth["t_s"]))
+    if n < 2 or "walker_phase_rad" not in truth:
+        return dict(_NO_PHASE)
+    t = cols["time_s"][:n]
+    true_ph = truth["walker_phase_rad"][:n]
+    cyc = truth["gait_cycles"][:n]
+    strikes = t[1:][np.diff(cyc) > 0]
+    est = GaitPhaseEstimator(1.1)  # the stride assumed before two strikes (like `phase`)
+    ph = run_estimator(est, t, cols["heel_force_n"][:n], np.radians(cols["hip_deg"][:n]))
+    changes = [e.start_s for e in scenario.events if e.kind == "cadence"]
+    rep = phase_error_report(t, ph, strikes, truth_rad=true_ph,
+                             change_times_s=changes if changes else None)
+    ref = phase_error_report(t, cols["phase_rad"][:n], strikes, truth_rad=true_ph)
+
+    def r4(v: float | None) -> float | None:
+        return None if v is None else round(v, 4)
+
+    return {"phase_rmse_pct": r4(rep["rmse_pct"]),
+            "phase_steady_rmse_pct": r4(rep["steady_rmse_pct"]),
+            "phase_after_change_rmse_pct": r4(rep["after_change_rmse_pct"]),
+            "phase_recovery_strides": rep["recovery_strides_max"] if changes else None,
+            "reference_phase_rmse_pct": r4(ref["rmse_pct"])}
 
 
 def cycle_rms(t: np.ndarray, x: np.ndarray, cyc: np.ndarray) -> tuple[list[float], list[float]]:

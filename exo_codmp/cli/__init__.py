@@ -27,6 +27,7 @@ __all__ = ["build_parser", "main"]
 # Modules inside exo_codmp that provide sub-commands, in help order.
 BUILTIN_COMMANDS: tuple[str, ...] = (
     "exo_codmp.cli.inspect",
+    "exo_codmp.cli.phase",
     "exo_codmp.cli.fit",
     "exo_codmp.cli.sweep",
     "exo_codmp.cli.model",

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["phase_error_report", "phase_errors", "run_estimator", "truth_phase"]
+__all__ = ["phase_error_report", "phase_errors", "pooled_rmse_pct", "run_estimator",
+           "truth_phase"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -55,6 +56,13 @@ def phase_errors(est_rad: ArrayLike, truth_rad: ArrayLike) -> NDArray[np.float64
     """``est - truth`` brought into [-pi, pi) (rad); NaN where either is NaN."""
     d = np.asarray(est_rad, dtype=np.float64) - np.asarray(truth_rad, dtype=np.float64)
     return (d + math.pi) % _TWO_PI - math.pi
+
+
+def pooled_rmse_pct(parts: list[tuple[float | None, int]]) -> float | None:
+    """RMSE (%) of several recordings together from their ``(rmse_pct, samples)``."""
+    num = sum(r * r * n for r, n in parts if r is not None)
+    den = sum(n for r, n in parts if r is not None)
+    return float(math.sqrt(num / den)) if den else None
 
 
 def _rmse_pct(e: NDArray[np.float64]) -> float | None:
@@ -120,8 +128,10 @@ def phase_error_report(t_s: ArrayLike, est_rad: ArrayLike, strikes_s: ArrayLike,
         "coverage": cover,
         "rmse_pct": _rmse_pct(err[has_truth]),
         "steady_rmse_pct": _rmse_pct(err[in_steady]),
+        "steady_samples": int(np.count_nonzero(in_steady & np.isfinite(err))),
         "cadence_changes": len(changes),
         "after_change_rmse_pct": _rmse_pct(err[in_after]) if changes else None,
+        "after_change_samples": int(np.count_nonzero(in_after & np.isfinite(err))),
         "recovery_strides": recovery,
         "recovery_strides_max": (None if not recovery or any(r is None for r in recovery)
                                  else max(r for r in recovery if r is not None)),
