@@ -39,13 +39,13 @@ __all__ = ["evaluate", "register", "run"]
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = subparsers.add_parser(
         "phase",
-        help="score the streaming gait-phase estimator on a dataset (RMSE, % of the cycle)",
+        help="score the streaming gait-phase estimator on a dataset (RMSE in percent of the cycle)",
         description="Run the streaming gait-phase estimator (heel strikes + thigh IMU) "
         "causally over every participant's recording of every trial and report its phase "
         "RMSE in percent of the gait cycle against the truth from heel strikes (linear in "
         "time between strikes; the dataset's labelled strikes, else detected offline): "
-        "overall, in steady walking, in the 3 strides after every cadence change > 10 %%, the "
-        "strides to recover below 5 %% and the cost per sample. Bad input exits with status "
+        "overall, in steady walking, in the 3 strides after every cadence change > 10 %, the "
+        "strides to recover below 5 % and the cost per sample. Bad input exits with status "
         "2 and one line (docs/phase.md).",
     )
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (holding dataset.toml)")

@@ -469,8 +469,9 @@ class GaitPhaseEstimator:
       ``thigh_corr_s``: the per-sample variance is scaled so that the information per second
       does not depend on the sample rate);
     - a confirmed heel strike (the detector reports its time ``t_hs``, a little in the past):
-      a measurement ``phi(t_hs) = 2 pi`` with standard deviation ``strike_sigma`` (rad); the
-      phase is then restarted: ``phi -= 2 pi``. The rate learns from the phase error at the
+      a measurement ``phi(t_hs) = 0`` modulo 2 pi (the innovation wrapped to [-pi, pi): 2 pi
+      for the stride ending) with standard deviation ``strike_sigma`` (rad); the phase is
+      then restarted (``phi -= 2 pi`` when it is past pi). The rate learns from the phase error at the
       strike through ``P``'s cross term, so a cadence step is mostly absorbed in one stride.
 
     The output is ``phi`` in [0, 2 pi), held just below 2 pi while a strike is late (so the
@@ -532,10 +533,9 @@ class GaitPhaseEstimator:
         self.thigh: ThighPhaseEstimator | None = (
             ThighPhaseEstimator(**{**THIGH_DEFAULTS, **(thigh_options or {})}) if thigh
             else None)
-        pos = {"lo": 0.0, "lo_open": True}
-        self.thigh_sigma = finite_float(thigh_sigma, "thigh_sigma", **pos)
-        self.thigh_corr_s = finite_float(thigh_corr_s, "thigh_corr_s", **pos)
-        self.strike_sigma = finite_float(strike_sigma, "strike_sigma", **pos)
+        self.thigh_sigma = finite_float(thigh_sigma, "thigh_sigma", lo=0.0, lo_open=True)
+        self.thigh_corr_s = finite_float(thigh_corr_s, "thigh_corr_s", lo=0.0, lo_open=True)
+        self.strike_sigma = finite_float(strike_sigma, "strike_sigma", lo=0.0, lo_open=True)
         self.q_phase = finite_float(q_phase, "q_phase", lo=0.0)
         self.q_rate = finite_float(q_rate, "q_rate", lo=0.0)
         self.max_dev = finite_float(max_dev, "max_dev", lo=0.0, lo_open=True, hi=0.5)
@@ -612,10 +612,10 @@ class GaitPhaseEstimator:
                 self._phi = w * (t_s - hs)
                 self._p00 = self._r_strike
                 self._p01 = 0.0
-            else:  # phi(t_hs) = 2 pi, then a new stride
-                lag = t_s - hs
-                self._measure(TWO_PI - (self._phi - w * lag), self._r_strike)
-                self._phi -= TWO_PI
+            else:  # phi(t_hs) = 0 (mod 2 pi: 2 pi for the stride ending), then a new stride
+                self._measure(wrap_pi(w * (t_s - hs) - self._phi), self._r_strike)
+                if self._phi > math.pi:
+                    self._phi -= TWO_PI
             self._t_last_strike = hs
         thigh = self.thigh
         if thigh is not None:
@@ -637,7 +637,7 @@ class GaitPhaseEstimator:
         elif w > 2.0 * w_clock:
             self.omega_rad_s = 2.0 * w_clock
         phi = self._phi
-        if self.heel_lost:
+        if self.heel_lost and src == SOURCE_THIGH:  # the thigh alone: the phase wraps
             if phi >= TWO_PI or phi < 0.0:
                 phi %= TWO_PI
                 self._phi = phi
@@ -645,8 +645,13 @@ class GaitPhaseEstimator:
             if phi < 0.0:
                 phi = self._phi = 0.0
             if t_s - self._t_last_strike > self.stop_strides * clock.period_s:
+                # stopped: the state waits at the end of the stride, at the clock's rate,
+                # with the covariance of a fresh start (it does not grow while standing)
                 src = SOURCE_STOPPED
                 self.omega_rad_s = w_clock
+                phi = self._phi = TWO_PI
+                wq = 0.25 * w_clock
+                self._p00, self._p01, self._p11 = self._r_strike, 0.0, wq * wq
             if phi >= TWO_PI:
                 phi = math.nextafter(TWO_PI, 0.0)
         self.source = src
