@@ -471,8 +471,9 @@ class GaitPhaseEstimator:
     - a confirmed heel strike (the detector reports its time ``t_hs``, a little in the past):
       a measurement ``phi(t_hs) = 0`` modulo 2 pi (the innovation wrapped to [-pi, pi): 2 pi
       for the stride ending) with standard deviation ``strike_sigma`` (rad); the phase is
-      then restarted (``phi -= 2 pi`` when it is past pi). The rate learns from the phase error at the
-      strike through ``P``'s cross term, so a cadence step is mostly absorbed in one stride.
+      then restarted (``phi -= 2 pi`` when it is past pi). The rate learns from the phase
+      error at the strike through ``P``'s cross term: a cadence step is mostly absorbed
+      within one stride.
 
     The output is ``phi`` in [0, 2 pi), held just below 2 pi while a strike is late (so the
     next strike restarts at 0, like :class:`GaitClock`). The rate is bounded to [0.5, 2] x

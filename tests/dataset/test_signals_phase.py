@@ -184,7 +184,7 @@ def test_heel_lost_coasts_on_the_thigh() -> None:
     # the phase keeps cycling (no strike to restart it): it wraps by itself
     assert np.count_nonzero(np.diff(ph[after]) < -math.pi) >= 3
     # control: without the thigh, a lost heel holds the phase (no information left)
-    ph0, src0 = _feed(GaitPhaseEstimator(1.3, thigh=False), w, heel_nan_from=20.0)
+    _, src0 = _feed(GaitPhaseEstimator(1.3, thigh=False), w, heel_nan_from=20.0)
     assert np.all(src0[w["t"] > 22.0] == SOURCE_STOPPED)
 
 
@@ -217,6 +217,4 @@ def test_real_treadmill_walking_moore2015(moore2015_dir, leg: str) -> None:  # t
     rep = phase_error_report(m["t"], ph, m["strikes"])
     assert rep["strides"] >= 40 and rep["coverage"] == 1.0
     assert rep["steady_rmse_pct"] < 4.0
-    # the labelled strikes are where the estimator restarts: the phase is small just after
-    _, idx = truth_phase(m["t"], m["strikes"])
     assert rep["rmse_pct"] < 4.5
