@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from typing import Any
 
 __all__ = ["evaluate", "register", "run"]
@@ -76,6 +75,7 @@ def evaluate(path: str, period_s: float = 1.1) -> dict[str, Any]:
 
     from exo_codmp.dataset import load_dataset
     from exo_codmp.errors import InputError
+    from exo_codmp.runtime.clock import MonotonicClock  # only the runtime reads the clock
     from exo_codmp.signals import detect_heel_strikes, estimate_sample_rate, resample_uniform
     from exo_codmp.signals.gait_phase import GaitPhaseEstimator
     from exo_codmp.signals.phase_metrics import phase_error_report, pooled_rmse_pct, run_estimator
@@ -86,6 +86,7 @@ def evaluate(path: str, period_s: float = 1.1) -> dict[str, Any]:
     ds = load_dataset(path)
     recs: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
+    clock = MonotonicClock()
     cost_total = 0.0
     n_total = 0
     for entry in ds.trials:
@@ -116,9 +117,9 @@ def evaluate(path: str, period_s: float = 1.1) -> dict[str, Any]:
                 skipped.append({**where, "reason": "fewer than 2 heel strikes"})
                 continue
             est = GaitPhaseEstimator(period, thigh=thigh_col is not None)
-            t0 = time.perf_counter()
+            t0 = clock.now()
             ph = run_estimator(est, t, heel, thigh)
-            dt = time.perf_counter() - t0
+            dt = clock.now() - t0
             cost_total += dt
             n_total += t.size
             rep = phase_error_report(t, ph, strikes)
