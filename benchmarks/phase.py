@@ -130,6 +130,31 @@ def score(rec: dict[str, Any], period_s: float, *, from_s: float | None = None,
     return rep
 
 
+def score_runtime(rec: dict[str, Any], **options: Any) -> dict[str, Any]:
+    """The control case of today's runtime: the Co-DMP reference (the bench's bundled model,
+    its default phase options: heel clock + thigh portrait within a quarter cycle, the DMP
+    phase locked to it) driven over the same samples with no interaction torque; the phase
+    it plays, scored the same way."""
+    from exo_codmp.runtime.codmp_reference import CoDMPReference
+    from exo_codmp.runtime.reference import Measurements
+    from sim_bench.bench_config import default_model_path
+
+    ref = CoDMPReference.from_model_file(default_model_path(), **options)
+    t, heel, thigh = rec["t_s"], rec["heel_n"], rec["thigh_rad"]
+    m = Measurements(knee_rad=0.3, interaction_torque_nm=0.0)
+    ref.reset(float(t[0]), m)
+    out = np.empty(t.size)
+    prev = float(t[0]) - float(t[1] - t[0])
+    for i in range(t.size):
+        m.heel_force_n = float(heel[i])
+        m.hip_rad = float(thigh[i])
+        ti = float(t[i])
+        out[i] = ref.update(ti, ti - prev, m).phase_rad
+        prev = ti
+    return phase_error_report(t, out, rec["strikes_s"], truth_rad=rec.get("phase_rad"),
+                              change_times_s=rec.get("change_s"))
+
+
 def _seeds(text: str) -> list[int]:
     if "-" in text:
         a, b = text.split("-")
@@ -142,7 +167,8 @@ def main() -> None:
     ap.add_argument("--seeds", default="3-9")
     ap.add_argument("--moore", type=Path, default=MOORE_DIR)
     ap.add_argument("--control", action="store_true",
-                    help="also score the heel-strike filter alone (no thigh)")
+                    help="also score the filter on heel strikes alone (no thigh) and the "
+                    "runtime's Co-DMP reference phase (today's combination)")
     a = ap.parse_args()
     rows: list[tuple[str, dict[str, Any]]] = []
     controls: list[tuple[str, dict[str, Any], float]] = []
@@ -168,6 +194,8 @@ def main() -> None:
         for name, rec, per in controls:
             print(json.dumps({"name": name, "estimator": "heel_only",
                               **score(rec, per, thigh=False)}))
+            print(json.dumps({"name": name, "estimator": "runtime_reference",
+                              **score_runtime(rec)}))
 
 
 if __name__ == "__main__":

@@ -137,7 +137,8 @@ def phase_scores(scenario: Any, cols: dict[str, np.ndarray], truth: dict[str, np
     delimited by the walker's heel strikes, the strides in progress at the scenario's cadence
     events as the changes (:func:`exo_codmp.signals.phase_metrics.phase_error_report`).
     ``reference_phase_rmse_pct``: the same RMSE of the phase the reference generator played
-    (the DMP phase, locked to its own estimate: it lags by the lock).
+    (the DMP phase, locked to its own estimate: it lags by the lock), over the ticks the
+    controller was active.
     """
     from exo_codmp.signals.gait_phase import GaitPhaseEstimator
     from exo_codmp.signals.phase_metrics import phase_error_report, run_estimator
@@ -154,7 +155,9 @@ def phase_scores(scenario: Any, cols: dict[str, np.ndarray], truth: dict[str, np
     changes = [e.start_s for e in scenario.events if e.kind == "cadence"]
     rep = phase_error_report(t, ph, strikes, truth_rad=true_ph,
                              change_times_s=changes if changes else None)
-    ref = phase_error_report(t, cols["phase_rad"][:n], strikes, truth_rad=true_ph)
+    active = cols["safety_state"][:n] == 2  # the reference's phase matters while it drives
+    ref = phase_error_report(t, np.where(active, cols["phase_rad"][:n], np.nan), strikes,
+                             truth_rad=true_ph)
 
     def r4(v: float | None) -> float | None:
         return None if v is None else round(v, 4)

@@ -218,3 +218,30 @@ def test_real_treadmill_walking_moore2015(moore2015_dir, leg: str) -> None:  # t
     assert rep["strides"] >= 40 and rep["coverage"] == 1.0
     assert rep["steady_rmse_pct"] < 4.0
     assert rep["rmse_pct"] < 4.5
+
+
+# ---------------------------------------------------------------- the bench's phase scores
+def test_bench_phase_scores_against_the_walkers_phase() -> None:
+    """sim_bench.scoring.phase_scores on recorded columns (what bench --json reports): the
+    estimator rerun on the recorded heel force and thigh; the reference's phase as recorded,
+    here the truth shifted by 5 % of the cycle (so its RMSE is 5 % by construction)."""
+    from types import SimpleNamespace
+
+    from sim_bench.scoring import phase_scores
+
+    w = _walk(30.0, 1.1, fs=1000.0)
+    t = w["t"]
+    cyc = np.floor(t / 1.1)
+    cols = {"time_s": t, "heel_force_n": w["heel"], "hip_deg": np.degrees(w["thigh"]),
+            "phase_rad": (w["phase"] + 0.05 * TWO_PI) % TWO_PI,
+            "safety_state": np.full(t.size, 2)}
+    truth = {"t_s": t, "walker_phase_rad": w["phase"], "gait_cycles": cyc}
+    out = phase_scores(SimpleNamespace(events=()), cols, truth)
+    assert out["phase_rmse_pct"] < 1.5 and out["phase_steady_rmse_pct"] < 1.0
+    assert out["phase_after_change_rmse_pct"] is None and out["phase_recovery_strides"] is None
+    assert out["reference_phase_rmse_pct"] == pytest.approx(5.0, abs=1e-6)
+    # a cadence event: the stride in progress at its time opens the "after" window
+    ev = SimpleNamespace(kind="cadence", start_s=15.0)
+    out2 = phase_scores(SimpleNamespace(events=(ev,)), cols, truth)
+    assert out2["phase_after_change_rmse_pct"] is not None
+    assert out2["phase_recovery_strides"] == 0
