@@ -3,8 +3,9 @@ strikes, cycle segmentation, and the gait phase.
 
 numpy/scipy only: no clock, no I/O, no CAN. The offline functions work on whole arrays; the
 filter, the heel-strike detector and the gait-phase estimators (:mod:`.gait_phase`) also run
-sample by sample, with the same results. ``docs/dataset-format.md`` has the processing
-chain, ``docs/runtime.md`` the gait phase.
+sample by sample, with the same results; :mod:`.phase_metrics` scores a phase against the
+heel-strike truth. ``docs/dataset-format.md`` has the processing chain, ``docs/phase.md`` the
+gait phase.
 """
 
 from __future__ import annotations
@@ -16,7 +17,12 @@ from exo_codmp.signals.filters import (
     lowpass_causal,
     lowpass_zero_phase,
 )
-from exo_codmp.signals.gait_phase import GaitClock, StrideMeanClock, ThighPhaseEstimator
+from exo_codmp.signals.gait_phase import (
+    GaitClock,
+    GaitPhaseEstimator,
+    StrideMeanClock,
+    ThighPhaseEstimator,
+)
 from exo_codmp.signals.heelstrike import (
     HeelStrikeConfig,
     HeelStrikeDetector,
@@ -35,6 +41,7 @@ from exo_codmp.signals.segmentation import (
 
 __all__ = [
     "GaitClock",
+    "GaitPhaseEstimator",
     "HeelStrikeConfig",
     "HeelStrikeDetector",
     "HeelStrikeState",

@@ -4,9 +4,12 @@ Streaming estimators, one sample at a time, plain floats, no allocation per samp
 no I/O, no CAN. :class:`GaitClock` gives the phase from heel strikes (0 at a strike, the stride
 estimated from the last strides; :class:`StrideMeanClock` averages the last few), and
 :class:`ThighPhaseEstimator` the phase within the stride from the thigh angle (a phase
-portrait whose map to the gait phase is learned at every heel strike). The Co-DMP reference
-(``exo_codmp.runtime.codmp_reference``) combines the two; ``docs/runtime.md`` ("Phase
-estimation and cadence changes") has the measurements.
+portrait whose map to the gait phase is learned at every heel strike).
+:class:`GaitPhaseEstimator` fuses them: a Kalman filter over phase and phase rate, anchored
+at heel strikes and corrected by the thigh, with defined behaviour standing, starting,
+stopping and with a lost sensor (``docs/phase.md``: the measurements on real and bench data).
+The Co-DMP reference (``exo_codmp.runtime.codmp_reference``) still combines the clock and the
+thigh portrait its own way (``docs/runtime.md``, "Phase estimation and cadence changes").
 """
 
 from __future__ import annotations
