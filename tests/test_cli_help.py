@@ -152,7 +152,8 @@ def walk() -> Walk:
 def test_every_command_and_option_explains_itself(walk: Walk) -> None:
     # the tree is the real one: the built-in commands and the bench's entry point are there
     assert {"exo-codmp fit", "exo-codmp can decode", "exo-codmp sim leg",
-            "exo-codmp bench", "exo-codmp demo"} <= set(walk.commands)
+            "exo-codmp bench", "exo-codmp demo", "exo-codmp phase"} <= set(walk.commands)
+    assert "exo-codmp phase --period-s" in walk.options
     problems = walk.problems
     assert not problems, "\n".join(f"{c} {o}: {r}" for c, o, r in problems)
     print(f"\nchecked {len(walk.commands)} commands and {len(walk.options)} options")
