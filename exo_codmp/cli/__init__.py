@@ -28,6 +28,7 @@ __all__ = ["build_parser", "main"]
 BUILTIN_COMMANDS: tuple[str, ...] = (
     "exo_codmp.cli.import_data",
     "exo_codmp.cli.inspect",
+    "exo_codmp.cli.phase",
     "exo_codmp.cli.fit",
     "exo_codmp.cli.sweep",
     "exo_codmp.cli.model",
