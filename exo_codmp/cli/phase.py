@@ -59,8 +59,7 @@ def _labelled(raw: Any, k: int) -> Any:
     """The labelled heel strikes of participant ``k`` (s), or None."""
     import numpy as np
 
-    events = getattr(raw, "events", None) or {}
-    v = events.get(f"heel_strikes_p{k}_s")
+    v = raw.events.get(f"heel_strikes_p{k}_s")
     if v is not None:
         return np.asarray(v, dtype=np.float64)
     col = raw.columns.get(f"heel_strike_p{k}")
