@@ -1,6 +1,17 @@
 """Benchmark of the coupling (issue 15): JSON lines, one per (generator, setting, seed, method).
 
     PYTHONPATH=. python benchmarks/coupling.py [--seeds 0,1,2] [--tune] [--out DIR]
+    PYTHONPATH=. python benchmarks/coupling.py --report [--dev 0,1,2] [--held-out 3,4,5,6,7,8]
+
+``--report`` (``improved`` only) prints one JSON line per generator x setting x seed set
+(``dev``: the seeds the learner's structure and defaults were chosen on; ``held_out``: seeds
+nothing was chosen on) with the mean RMSE of Co-DMP / uncoupled / baseline over the seeds,
+``pct_below_uncoupled`` (``100 (1 - codmp / uncoupled)`` of those means), the cells where
+Co-DMP beats the baseline (total and per seed, of 12 each), and for the controls
+``control_within_1pct``; a dataset the fit refuses is a line with ``refused`` and the
+reason (never silently dropped). Then the spike case: ``exo-codmp synth --coupling
+informative --force-spike`` (seed 0) and ``--cadence-change --force-spike``, pair 1 trial 3,
+both participants, coupled and uncoupled.
 
 For each dataset: ``exo-codmp``'s evaluation (the ``fit`` protocol) with ``paper`` and
 ``improved``; per line the mean RMSE of Co-DMP, of the same learner without the force
@@ -61,27 +72,111 @@ def _tuned_row(ds_dir: Path) -> dict[str, object]:
     return out
 
 
-def main() -> int:
+def _dataset(root: Path, gen: str, setting: str, seed: int) -> Path:
     from _dyad2 import write_dyad2
 
     from sim_bench.synth import SynthConfig, write_synth
     from sim_bench.synth.generate import COUPLING_PRESETS
 
+    d = root / f"{gen}_{setting}_{seed}"
+    if not d.exists():
+        if gen == "synth":
+            write_synth(d, SynthConfig(seed=seed, **COUPLING_PRESETS[setting]))
+        else:
+            write_dyad2(d, seed, setting == "informative")
+    return d
+
+
+def _cells(ds_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from exo_codmp.dataset import load_dataset
+    from exo_codmp.evaluation import EvalConfig, evaluate_dataset
+
+    rows = evaluate_dataset(load_dataset(ds_dir), EvalConfig(method="improved")).rows
+    return (np.array([r.rmse_codmp_deg for r in rows]),
+            np.array([r.rmse_uncoupled_deg for r in rows]),
+            np.array([r.rmse_baseline_deg for r in rows]))
+
+
+def _report_set(root: Path, gen: str, setting: str, label: str, seeds: list[int],
+                ) -> dict[str, object]:
+    from exo_codmp.errors import InputError
+
+    per: list[tuple[float, float, float, int]] = []
+    refused: list[dict[str, object]] = []
+    for seed in seeds:
+        try:
+            c, u, b = _cells(_dataset(root, gen, setting, seed))
+        except InputError as err:  # the fit refuses the dataset: say so
+            refused.append({"seed": seed, "reason": str(err)})
+            continue
+        per.append((float(c.mean()), float(u.mean()), float(b.mean()), int((c < b).sum())))
+    out: dict[str, object] = {"generator": gen, "setting": setting, "seeds": label,
+                              "seed_list": [s for s in seeds
+                                            if s not in {r["seed"] for r in refused}]}
+    if per:
+        arr = np.array(per)
+        cm, um, bm = (float(v) for v in arr[:, :3].mean(axis=0))
+        pct = 100.0 * (1.0 - cm / um)
+        out.update({"codmp": round(cm, 4), "uncoupled": round(um, 4), "baseline": round(bm, 4),
+                    "pct_below_uncoupled": round(pct, 2),
+                    "wins_per_seed": [int(w) for w in arr[:, 3]],
+                    "wins": int(arr[:, 3].sum()), "cells": 12 * len(per)})
+        if setting == "control":
+            out["control_within_1pct"] = bool(abs(pct) <= 1.0)
+    if refused:
+        out["refused"] = refused
+    return out
+
+
+def _spike_lines(root: Path) -> list[dict[str, object]]:
+    from exo_codmp.dataset import load_dataset
+    from exo_codmp.evaluation import EvalConfig, evaluate_dataset
+    from sim_bench.synth import SynthConfig, write_synth
+    from sim_bench.synth.generate import COUPLING_PRESETS
+
+    out = []
+    for name, extra in (("informative --force-spike", {}),
+                        ("informative --cadence-change --force-spike", {"cadence_change": True})):
+        d = root / ("spike_" + ("cad" if extra else "plain"))
+        if not d.exists():
+            write_synth(d, SynthConfig(seed=0, force_spike=True, **extra,
+                                       **COUPLING_PRESETS["informative"]))
+        rows = evaluate_dataset(load_dataset(d), EvalConfig(method="improved")).rows
+        for r in rows:
+            if r.pair == 1 and r.trial == 3:
+                out.append({"spike_case": f"synth --seed 0 --coupling {name}", "pair": 1,
+                            "trial": 3, "role": r.role,
+                            "codmp": round(r.rmse_codmp_deg, 4),
+                            "uncoupled": round(r.rmse_uncoupled_deg, 4),
+                            "baseline": round(r.rmse_baseline_deg, 4)})
+    return out
+
+
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--out", default=None)
     ap.add_argument("--tune", action="store_true", help="add the held-out `fit --tune` line")
     ap.add_argument("--time", action="store_true", help="add each evaluation's wall time")
+    ap.add_argument("--report", action="store_true",
+                    help="summary per generator x setting x seed set, and the spike case")
+    ap.add_argument("--dev", default="0,1,2", help="development seeds (--report)")
+    ap.add_argument("--held-out", default="3,4,5,6,7,8", help="held-out seeds (--report)")
     args = ap.parse_args()
     root = Path(args.out or tempfile.mkdtemp())
+    if args.report:
+        sets = (("dev", [int(s) for s in args.dev.split(",")]),
+                ("held_out", [int(s) for s in args.held_out.split(",")]))
+        for gen, setting in (("synth", "informative"), ("synth", "control"),
+                             ("dyad2", "informative"), ("dyad2", "control")):
+            for label, seeds in sets:
+                print(json.dumps(_report_set(root, gen, setting, label, seeds)), flush=True)
+        for line in _spike_lines(root):
+            print(json.dumps(line), flush=True)
+        return 0
     for seed in (int(s) for s in args.seeds.split(",")):
         for gen, setting in SETTINGS:
-            d = root / f"{gen}_{setting}_{seed}"
-            if not d.exists():
-                if gen == "synth":
-                    write_synth(d, SynthConfig(seed=seed, **COUPLING_PRESETS[setting]))
-                else:
-                    write_dyad2(d, seed, setting == "informative")
+            d = _dataset(root, gen, setting, seed)
             methods = ("paper", "improved", *(("improved --tune",) if args.tune else ()))
             for method in methods:
                 t0 = time.perf_counter()

@@ -46,10 +46,15 @@ Gate (no harm on an uninformative force)
 For every held-out block the gain ``1 - SSE(with C) / SSE(without)`` (at least -1) is added
 to a record pooled over all participants (the same force law applies to everyone) and kept
 for the last ``force_gate_cycles`` cycles' blocks; ``C`` is applied with the gate
-``clip(m / se - 1, 0, 1)`` of the record's mean ``m`` and standard error ``se`` (at least 2
-blocks): off until the coupling has helped significantly on held-out blocks, off again when
-it stops helping. Gains, statistics and the record carry from trial to trial
+``clip((m - g_min) / se - z, 0, 1)`` of the record's mean ``m`` and standard error ``se``
+(at least 2 blocks; ``z = force_gate_z`` = 1, ``g_min = force_gate_min_gain`` = 0): off
+until the coupling has helped significantly on held-out blocks, off again when it stops
+helping. Gains, statistics and the record carry from trial to trial
 (:class:`CouplingState` per participant, :class:`CouplingPool` for everyone else).
+
+Force outliers: the force the coupling sees is clipped from cycle 1 on to ``force_clip`` (2)
+times the median peak |F| of the last 4 completed cycles (:func:`clip_force_outliers`), so a
+one-off spike cannot buy a large deflection while the recurring tie pulses pass.
 
 Everything is causal: ``C(n)`` uses the force up to ``n - 1``, the residual up to ``n - 1``
 and the uncoupled DMP's own output at ``n`` (itself from measurements up to ``n - 1``).
@@ -70,6 +75,7 @@ __all__ = [
     "CouplingState",
     "LearnedCoupling",
     "block_starts",
+    "clip_force_outliers",
     "force_features",
     "held_out_gate",
     "learned_coupling_pair",
@@ -83,20 +89,26 @@ def _solve(m: FloatArray, v: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.solve(m, v), dtype=np.float64)
 
 
-def held_out_gate(gains: Sequence[float]) -> float:
-    """0 until the held-out gain is significant: with the mean m and standard error se of
-    the held-out gains (at least 2), ``clip(m / se - 1, 0, 1)``: off below one standard
-    error, fully on at two."""
+def held_out_gate(gains: Sequence[float], z_open: float = 1.0, min_gain: float = 0.0,
+                  ) -> float:
+    """0 until the held-out gain is significantly above ``min_gain``: with the mean m and
+    standard error se of the held-out gains (at least 2), ``clip((m - min_gain) / se -
+    z_open, 0, 1)``: off below ``z_open`` standard errors, fully on one standard error
+    beyond. ``min_gain`` keeps a significant but immaterial gain (noise-sized gains that
+    happen to help by 0.1 % for a while) from opening it. Consecutive blocks are correlated
+    (the same gains predict neighbours), so the nominal one-sided rate (16 % at z = 1) is a
+    lower bound of the false opening rate (what the default lets through on an uninformative
+    force is immaterial: tests/dmp/test_dmp_force_robustness.py)."""
     if len(gains) < 2:
         return 0.0
     arr = np.asarray(gains, dtype=np.float64)
     m = float(arr.mean())
     se = float(arr.std(ddof=1)) / math.sqrt(arr.size)
-    if m <= 0.0:
+    if m <= min_gain:
         return 0.0
     if se == 0.0:
         return 1.0
-    return min(1.0, max(0.0, m / se - 1.0))
+    return min(1.0, max(0.0, (m - min_gain) / se - z_open))
 
 
 @dataclass(frozen=True)
@@ -148,6 +160,31 @@ def _lowpass(x: FloatArray, dt: float, tau: float) -> FloatArray:
 
     a = math.exp(-dt / tau)
     return np.asarray(lfilter([1.0 - a], [1.0, -a], x), dtype=np.float64)
+
+
+def clip_force_outliers(force: FloatArray, cycles: Sequence[tuple[int, int]], k: float,
+                        n_cycles: int = 4, floor_n: float = 1.0) -> FloatArray:
+    """The force with one-off outliers clipped, causally (the tie force's pulses kept).
+
+    From the start of gait cycle j >= 1 up to the next cycle's start, ``|F|`` is clipped to
+    ``k * max(floor_n, median of the peak |F| of the last n_cycles completed cycles)``
+    (cycles that ENDED before cycle j starts). The tie force's pulses recur every cycle, so
+    the bound follows them; a one-off spike (a stumble jerking the cable) exceeds the
+    recent peaks and is cut to ``k`` times them, so it cannot buy a large deflection.
+    Samples before cycle 1 (the demonstration) are untouched."""
+    out = np.asarray(force, dtype=np.float64).copy()
+    n = out.size
+    peaks: list[float] = []
+    for j, (s, e) in enumerate(cycles):
+        if j >= 1:
+            nxt = cycles[j + 1][0] if j + 1 < len(cycles) else n
+            done = [pk for (ps, pe), pk in zip(cycles[:j], peaks, strict=True) if pe <= s]
+            if done:
+                bound = k * max(floor_n, float(np.median(done[-n_cycles:])))
+                np.clip(out[s:nxt], -bound, bound, out=out[s:nxt])
+        seg = np.asarray(force[s:e], dtype=np.float64)
+        peaks.append(float(np.max(np.abs(seg))) if seg.size else 0.0)
+    return out
 
 
 def force_features(
@@ -241,6 +278,8 @@ def learned_coupling_pair(
     gate_cycles: float,
     force_scale_n: float,
     gate: bool = True,
+    gate_z: float = 1.0,
+    gate_min_gain: float = 0.0,
     states: Sequence[CouplingState | None] = (None, None),
     pool: CouplingPool | None = None,
 ) -> tuple[list[LearnedCoupling | None], tuple[float, ...]]:
@@ -325,7 +364,7 @@ def learned_coupling_pair(
         me = runs[p]
         learn_previous(me)
         me.theta = solve(p)
-        g = held_out_gate(record) if gate else 1.0
+        g = held_out_gate(record, gate_z, gate_min_gain) if gate else 1.0
         sl = slice(a, bnd)
         raw[p][sl] = me.feats[sl] @ me.theta
         gv[p][sl] = g

@@ -42,6 +42,7 @@ from exo_codmp.dmp.force_coupling import (
     CouplingPool,
     CouplingState,
     LearnedCoupling,
+    clip_force_outliers,
     force_features,
     learned_coupling_pair,
 )
@@ -151,6 +152,19 @@ class LearnerConfig:
         Refits (held-out blocks) per gait cycle.
     force_gate_cycles : float
         How many cycles of held-out blocks the gate judges.
+    force_clip : float or None
+        Learned coupling: the force it sees is clipped, from cycle 1 on, to ``force_clip``
+        times the median peak |F| of the last 4 completed cycles (P1's), so a one-off spike
+        cannot buy a large deflection (:func:`~exo_codmp.dmp.force_coupling.
+        clip_force_outliers`); None: no clip.
+    force_gate_z : float
+        The gate opens when the mean held-out block gain exceeds ``force_gate_min_gain`` by
+        more than ``force_gate_z`` standard errors (fully on one more beyond); default 1
+        (z = 2 measured: -0.6 points of coupling gain on the development seeds, no change
+        on the controls).
+    force_gate_min_gain : float
+        The smallest held-out gain (fraction of the SSE) the gate must see; default 0
+        (0.01 measured: no change on the development seeds).
     """
 
     variant: str = "paper"
@@ -191,6 +205,9 @@ class LearnerConfig:
     force_blocks: int = 8
     force_prior: float = 1.0
     force_gate_cycles: float = 32.0
+    force_clip: float | None = 2.0
+    force_gate_z: float = 1.0
+    force_gate_min_gain: float = 0.0
 
     def __post_init__(self) -> None:
         for name, choices in _CHOICES.items():
@@ -202,7 +219,7 @@ class LearnerConfig:
         for name in ("alpha", "beta", "memory_cycles", "spike_window_s", "spike_k",
                      "spike_floor_n"):
             _num(getattr(self, name), name, lo=0.0, strict=True)
-        for name in ("ff_bound", "c_bound"):
+        for name in ("ff_bound", "c_bound", "force_clip"):
             if getattr(self, name) is not None:
                 _num(getattr(self, name), name, lo=0.0, strict=True)
         for name in ("n_basis", "n_bins", "tau_cycles", "force_blocks"):
@@ -211,6 +228,8 @@ class LearnerConfig:
                 raise DMPInputError(f"must be an integer >= 1, got {v!r}", key=name)
         _num(self.rls_psi_min, "rls_psi_min", lo=0.0)
         _num(self.force_prior, "force_prior", lo=0.0)
+        _num(self.force_gate_z, "force_gate_z", lo=0.0)
+        _num(self.force_gate_min_gain, "force_gate_min_gain", lo=0.0)
         for name in ("rls_p_max", "force_ridge", "force_memory_cycles", "force_gate_cycles"):
             if getattr(self, name) is not None:
                 _num(getattr(self, name), name, lo=0.0, strict=True)
@@ -733,6 +752,9 @@ class CoDMPLearner:
         if prep.ys is None or prep.cycles is None or not prep.has_force:
             return [None, None], (() if pool is None else pool.held_out_gains)
         force = -prep.e
+        if cfg.force_clip is not None:  # one-off spikes cut to the recent cycles' peaks
+            ref = prep.cycles[0] if len(prep.cycles[0]) >= 2 else prep.cycles[1]
+            force = clip_force_outliers(force, ref, cfg.force_clip)
         sts = list(states) if states is not None else [None, None]
         if pool is not None:
             f_scale = pool.force_scale_n
@@ -771,7 +793,8 @@ class CoDMPLearner:
             [p.out_mask for p in prep.parts], ridge=cfg.force_ridge,
             memory_cycles=cfg.force_memory_cycles, prior=cfg.force_prior,
             blocks=cfg.force_blocks, gate_cycles=cfg.force_gate_cycles, force_scale_n=f_scale,
-            gate=cfg.force_gate, states=sts, pool=pool)
+            gate=cfg.force_gate, gate_z=cfg.force_gate_z,
+            gate_min_gain=cfg.force_gate_min_gain, states=sts, pool=pool)
 
     def _integrate_learned(self, prep: PreparedTrial, ng: int,
                            ) -> tuple[FloatArray, FloatArray, FloatArray,
