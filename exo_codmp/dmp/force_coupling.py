@@ -52,7 +52,7 @@ until the coupling has helped significantly on held-out blocks, off again when i
 helping. Gains, statistics and the record carry from trial to trial
 (:class:`CouplingState` per participant, :class:`CouplingPool` for everyone else).
 
-Force outliers: the force the coupling sees is clipped from cycle 1 on to ``force_clip`` (2)
+Force outliers: the force the coupling sees is clipped from cycle 1 on to ``force_clip`` (3)
 times the median peak |F| of the last 4 completed cycles (:func:`clip_force_outliers`), so a
 one-off spike cannot buy a large deflection while the recurring tie pulses pass.
 

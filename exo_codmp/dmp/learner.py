@@ -205,7 +205,7 @@ class LearnerConfig:
     force_blocks: int = 8
     force_prior: float = 1.0
     force_gate_cycles: float = 32.0
-    force_clip: float | None = 2.0
+    force_clip: float | None = 3.0
     force_gate_z: float = 1.0
     force_gate_min_gain: float = 0.0
 

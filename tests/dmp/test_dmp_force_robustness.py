@@ -42,7 +42,7 @@ def test_clip_keeps_recurring_pulses_cuts_a_one_off_spike_and_is_causal() -> Non
     assert clip_force_outliers(g0, cyc, 2.0)[50] == 1e4
 
 
-def _spike_case(seed: int, clip: float | None) -> tuple[float, float]:
+def _spike_case(seed: int, clip: float | None | str = "default") -> tuple[float, float]:
     """The dyad of test_dmp_force_coupling (knees deflected by a known compliance), with a
     stumble: a 0.1 s, 20x force pulse in cycle 12 that the knees do NOT follow (the cable
     jerks, the legs do not). RMSE over that cycle and the next: (coupled, uncoupled)."""
@@ -51,7 +51,9 @@ def _spike_case(seed: int, clip: float | None) -> tuple[float, float]:
     j = s + (e - s) // 3
     f = force.copy()
     f[j : j + round(0.1 * FS)] += 20.0 * float(np.max(np.abs(force)))
-    pred = CoDMPLearner(LearnerConfig.improved(force_clip=clip)).run(t, y1, y2, f, c1, c2)
+    cfg = LearnerConfig.improved() if clip == "default" else LearnerConfig.improved(
+        force_clip=clip)
+    pred = CoDMPLearner(cfg).run(t, y1, y2, f, c1, c2)
     idx = np.arange(s, c1[13][1])
     err_c = np.concatenate([(y1 - pred.y1_hat)[idx], (y2 - pred.y2_hat)[idx]])
     err_u = np.concatenate([(y1 - pred.y1_dmp)[idx], (y2 - pred.y2_dmp)[idx]])
@@ -61,10 +63,11 @@ def _spike_case(seed: int, clip: float | None) -> tuple[float, float]:
 
 def test_a_force_spike_cannot_make_the_coupled_reference_much_worse_than_uncoupled() -> None:
     for seed in (0, 1):
-        coupled, uncoupled = _spike_case(seed, 2.0)
-        # measured: seed 0 1.03 vs 1.60, seed 1 1.17 vs 1.68 deg (the coupling still pays)
+        coupled, uncoupled = _spike_case(seed)
+        # measured: seed 0 6.05 vs 6.28, seed 1 6.87 vs 8.28 deg (the coupling still pays;
+        # the knees' deflection by the 200-400 N tie force is large here)
         assert coupled <= uncoupled + 0.1, (seed, coupled, uncoupled)
-    # without the clip, the same spike buys a large deflection (the test can fail)
+    # without the clip, the same spike buys a large deflection (measured 53.0 vs 6.3 deg)
     raw_c, raw_u = _spike_case(0, None)
     assert raw_c > raw_u + 1.0, (raw_c, raw_u)
 
