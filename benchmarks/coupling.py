@@ -10,8 +10,8 @@ nothing was chosen on) with the mean RMSE of Co-DMP / uncoupled / baseline over 
 Co-DMP beats the baseline (total and per seed, of 12 each), and for the controls
 ``control_within_1pct``; a dataset the fit refuses is a line with ``refused`` and the
 reason (never silently dropped). Then the spike case: ``exo-codmp synth --coupling
-informative --force-spike`` (seed 0) and ``--cadence-change --force-spike``, pair 1 trial 3,
-both participants, coupled and uncoupled.
+informative --force-spike`` and ``--coupling default --force-spike`` (seed 0), pair 1
+trial 3 (the stumble), both participants, coupled and uncoupled.
 
 For each dataset: ``exo-codmp``'s evaluation (the ``fit`` protocol) with ``paper`` and
 ``improved``; per line the mean RMSE of Co-DMP, of the same learner without the force
@@ -135,16 +135,16 @@ def _spike_lines(root: Path) -> list[dict[str, object]]:
     from sim_bench.synth.generate import COUPLING_PRESETS
 
     out = []
-    for name, extra in (("informative --force-spike", {}),
-                        ("informative --cadence-change --force-spike", {"cadence_change": True})):
-        d = root / ("spike_" + ("cad" if extra else "plain"))
+    for setting in ("informative", "default"):
+        d = root / f"spike_{setting}"
         if not d.exists():
-            write_synth(d, SynthConfig(seed=0, force_spike=True, **extra,
-                                       **COUPLING_PRESETS["informative"]))
+            write_synth(d, SynthConfig(seed=0, force_spike=True,
+                                       **COUPLING_PRESETS.get(setting, {})))
         rows = evaluate_dataset(load_dataset(d), EvalConfig(method="improved")).rows
         for r in rows:
             if r.pair == 1 and r.trial == 3:
-                out.append({"spike_case": f"synth --seed 0 --coupling {name}", "pair": 1,
+                out.append({"spike_case": f"synth --seed 0 --coupling {setting} --force-spike",
+                            "pair": 1,
                             "trial": 3, "role": r.role,
                             "codmp": round(r.rmse_codmp_deg, 4),
                             "uncoupled": round(r.rmse_uncoupled_deg, 4),
