@@ -42,7 +42,7 @@ def test_clip_keeps_recurring_pulses_cuts_a_one_off_spike_and_is_causal() -> Non
     assert clip_force_outliers(g0, cyc, 2.0)[50] == 1e4
 
 
-def _spike_case(seed: int, clip: float | None | str = "default") -> tuple[float, float]:
+def _spike_case(seed: int, clip: float | str | None = "default") -> tuple[float, float]:
     """The dyad of test_dmp_force_coupling (knees deflected by a known compliance), with a
     stumble: a 0.1 s, 20x force pulse in cycle 12 that the knees do NOT follow (the cable
     jerks, the legs do not). RMSE over that cycle and the next: (coupled, uncoupled)."""
