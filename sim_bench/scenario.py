@@ -19,6 +19,7 @@ A scenario file (every field documented in ``docs/bench.md``)::
     sensor_noise = true           # seeded Gaussian noise on the sensors
 
     [walker]                      # optional: any field of sim_bench.walker.WalkerParams
+                                  # but seed (the scenario's); stride_cv = 0.02: 2 % stride CV
     [plant]                       # optional: any field of sim_bench.plant.PlantParams
     [firmware]                    # optional: any field of sim_bench.firmware.FirmwareParams
 
@@ -46,7 +47,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -145,6 +146,8 @@ class Scenario:
                                 key="scenario.dt_s")
         if self.seed < 0:
             raise ScenarioError("must be >= 0", source=src, key="scenario.seed")
+        if self.walker.seed != self.seed:  # the walker's stride generator: the scenario's seed
+            object.__setattr__(self, "walker", replace(self.walker, seed=self.seed))
 
     @property
     def substeps(self) -> int:
@@ -362,7 +365,11 @@ def parse_scenario(data: Mapping[str, Any], *, source: str | None = None) -> Sce
     if "devices" in data:
         kwargs["devices"] = _devices(data["devices"], src)
     if "walker" in data:
-        kwargs["walker"] = _dataclass_from(WalkerParams, data["walker"], src, "walker")
+        walker = _table(data["walker"], src, "walker")
+        if "seed" in walker:
+            raise _err("set by scenario.seed (the walker's stride generator uses the "
+                       "scenario's seed)", src, "walker.seed")
+        kwargs["walker"] = _dataclass_from(WalkerParams, walker, src, "walker")
     if "plant" in data:
         kwargs["plant"] = _dataclass_from(PlantParams, data["plant"], src, "plant")
     if "firmware" in data:

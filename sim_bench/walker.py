@@ -26,6 +26,16 @@ Muscle torque on the human knee (limited to +-``muscle_limit_nm``)::
 
 The last term is the gravity/inertia feed-forward of the human shank+foot under the hip motion.
 
+Stride-to-stride variability (``stride_cv``, default 0: none): at every heel strike (and for the
+first stride) the walker draws its next stride's rate factor ``1 + stride_cv * z``, ``z`` a
+standard normal clipped to +-3, from its own generator ``numpy.random.default_rng([seed,
+STRIDE_STREAM])`` (``seed``: the scenario's seed), and its phase rate is ``omega * (1 + stride_cv
+z)`` for that stride. Independent strides: the stride time's coefficient of variation is
+``stride_cv`` (to first order; healthy adults walk with about 1.5-3 %, e.g. Hausdorff, J
+Neuroeng Rehabil 2:19, 2005). The adaptation and the preferred cadence are unchanged; only the
+duration of each stride varies. With ``stride_cv = 0`` no generator exists and the walker is
+the deterministic one it was.
+
 Standing: the hip and knee references are blended (``s_walk`` from 1 to 0 over ``ramp_s``) to
 ``stand_hip_rad`` / ``stand_knee_rad``; both feet are then loaded.
 Foot contact is decided by gait phase: heel switch on for phase fraction [0, heel_off), toe
@@ -43,7 +53,14 @@ from mypy_extensions import mypyc_attr
 
 from exo_codmp.errors import InputError
 
-__all__ = ["FootContact", "GaitShape", "Walker", "WalkerParams", "WalkerState"]
+__all__ = ["STRIDE_STREAM", "FootContact", "GaitShape", "Walker", "WalkerParams",
+           "WalkerState"]
+
+#: The walker's stride-variability generator is ``default_rng([seed, STRIDE_STREAM])`` (the
+#: sensors and faults use other streams of the scenario's seed).
+STRIDE_STREAM = 0x57D1
+#: A stride's rate deviation is clipped to this many standard deviations.
+STRIDE_CLIP_SD = 3.0
 
 _TWO_PI = 2.0 * math.pi
 # Typical level walking (Winter 2009), degrees, 0 %, 5 %, ..., 95 % of the gait cycle.
@@ -187,12 +204,18 @@ class WalkerParams:
     stand_hip_rad: float = 0.0
     stand_knee_rad: float = math.radians(5.0)
     stand_ramp_s: float = 1.0
+    stride_cv: float = 0.0                # stride-time coefficient of variation, [0, 0.1]
+    seed: int = 0                         # the stride generator's seed (a scenario's seed)
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if name in ("feedforward", "adapt"):
                 if not isinstance(value, bool):
                     raise InputError("must be true or false", key=name)
+                continue
+            if name == "seed":
+                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                    raise InputError(f"must be an integer >= 0, got {value!r}", key=name)
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InputError(f"must be a number, got {value!r}", key=name)
@@ -207,6 +230,9 @@ class WalkerParams:
                      "k_amp", "hip_scale"):
             if getattr(self, name) < 0.0:
                 raise InputError("must be >= 0", key=name)
+        if not 0.0 <= self.stride_cv <= 0.1:
+            raise InputError(f"must be in [0, 0.1] (a fraction: 0.02 is 2 %), got "
+                             f"{self.stride_cv!r}", key="stride_cv")
         if not 0.0 < self.heel_off <= self.toe_off < 1.0 or not 0.0 <= self.toe_on < self.toe_off:
             raise InputError("need 0 <= toe_on < toe_off, 0 < heel_off <= toe_off < 1",
                              key="heel_off")
@@ -233,6 +259,7 @@ class WalkerState:
     disturbance_nm: float = 0.0
     cycles: int = 0
     heel_strikes_s: list[float] = field(default_factory=list)
+    stride_factor: float = 1.0        # this stride's rate factor (stride variability)
 
 
 class Walker:
@@ -256,9 +283,20 @@ class Walker:
                                  amplitude_rad=p.knee_amplitude_rad)
         self.last_phase_rate = self.state.omega_rad_s
         self._stand_target = 1.0
+        self._stride_rng: np.random.Generator | None = None
+        if p.stride_cv > 0.0:
+            self._stride_rng = np.random.default_rng([p.seed, STRIDE_STREAM])
+            self.state.stride_factor = self._draw_stride_factor()
         self._cache_key: tuple[float, float, float, float] | None = None
         self._cache: tuple[tuple[float, float, float], tuple[float, float, float], float,
                            float] | None = None
+
+    def _draw_stride_factor(self) -> float:
+        """The next stride's phase-rate factor ``1 + stride_cv * z`` (module docstring)."""
+        assert self._stride_rng is not None
+        z = float(self._stride_rng.standard_normal())
+        z = min(STRIDE_CLIP_SD, max(-STRIDE_CLIP_SD, z))
+        return 1.0 + self.params.stride_cv * z
 
     # -- commands from the scenario -----------------------------------------------------------
     def set_cadence_scale(self, scale: float) -> None:
@@ -351,7 +389,7 @@ class Walker:
         tau *= s.walk_scale  # no gait to adapt while standing
         _, _, y, dy = self.kinematics() if kinematics is None else kinematics
         grad = s.amplitude_rad * dy
-        rate = s.omega_rad_s + p.k_phase * tau * grad
+        rate = s.omega_rad_s * s.stride_factor + p.k_phase * tau * grad
         floor_rate = 0.3 * s.omega_pref_rad_s
         rate = rate if rate > floor_rate else floor_rate  # the walker never walks backwards
         pref = s.omega_pref_rad_s
@@ -373,6 +411,8 @@ class Walker:
             if math.floor(s.phase_rad / _TWO_PI) > math.floor(old / _TWO_PI):
                 s.cycles += 1
                 s.heel_strikes_s.append(t_end_s)
+                if self._stride_rng is not None:
+                    s.stride_factor = self._draw_stride_factor()
         self.last_phase_rate = rate
         target = self._stand_target
         if s.walk_scale != target:
