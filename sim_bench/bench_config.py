@@ -44,6 +44,15 @@ class BenchSettings:
     curve's curvature scaled with the cadence: with the thigh-IMU phase the +20 % cadence
     change recovers in 3 cycles instead of 7 (seeds 2-6). On a wearer whose strides vary by
     more than ~1.5 % from one to the next, raise ``ilc_transient_change``.
+
+    ``ilc_harmonics`` 10: the ILC's feedforward keeps harmonics 0-10 of the gait cycle (a
+    low-pass Q-filter). Without it, on a fast, soft walker with a large knee and hip range
+    (1.05 Hz, 1.1 rad, 35 N m/rad, hip x1.2) the table grows a bin-to-bin (25th-harmonic)
+    pattern in stance that reaches ``ilc_bound`` (+-60 N in alternate bins) and the tracking
+    error grows from 1.5 deg (15-30 s) to 2.7 deg (45-60 s); with it, 1.29 deg from 15 s on
+    and the interaction torque at 4 % of its start instead of 43 %. Chosen on the tuning
+    population (seed 1), scored on another (seed 2): docs/bench.md, "A population of
+    wearers".
     """
 
     #: Tracking QP position gain (1/s^2) and velocity gain (1/s).
@@ -55,6 +64,7 @@ class BenchSettings:
     ilc_c: float = 0.3
     ilc_transient_change: float = 0.015
     ilc_cadence_scaled: bool = True
+    ilc_harmonics: int | None = 10
     #: Cuff lever arm (m) of the reference's interaction input.
     lever_arm_m: float = 0.15
     #: Safety monitor: interaction torque limit (N m) and IMU timeout (s).
@@ -71,9 +81,12 @@ class BenchSettings:
 
     def ilc_options(self) -> dict[str, Any]:
         """The reference's ILC keyword options."""
-        return {"ilc_Q": self.ilc_Q, "ilc_L": self.ilc_L, "ilc_c": self.ilc_c,
-                "ilc_transient_change": self.ilc_transient_change,
-                "ilc_cadence_scaled": self.ilc_cadence_scaled}
+        out: dict[str, Any] = {"ilc_Q": self.ilc_Q, "ilc_L": self.ilc_L, "ilc_c": self.ilc_c,
+                               "ilc_transient_change": self.ilc_transient_change,
+                               "ilc_cadence_scaled": self.ilc_cadence_scaled}
+        if self.ilc_harmonics is not None:
+            out["ilc_harmonics"] = self.ilc_harmonics
+        return out
 
 
 #: The settings ``exo-codmp bench`` runs with.

@@ -40,6 +40,7 @@ import math
 import os
 import subprocess
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +53,7 @@ from sim_bench.bench_config import BENCH
 from sim_bench.orchestrate import check_can_log_name, run_bench, run_two_process
 from sim_bench.scoring import bench_exit
 
-__all__ = ["print_summary", "register", "run"]
+__all__ = ["print_population", "print_summary", "register", "run", "run_population_command"]
 
 
 def register(subparsers: argparse._SubParsersAction[Any]) -> None:
@@ -67,18 +68,30 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
     )
     p.add_argument("scenario", nargs="?", default="nominal", metavar="SCENARIO",
                    help="bundled scenario name or a scenario TOML file (default: nominal)")
-    p.add_argument("--bus", default="virtual", metavar="BUS",
+    p.add_argument("--bus", default=None, metavar="BUS",
                    help="virtual (one process, python-can virtual bus), lockstep (one "
                    "process, like virtual without python-can's per-frame deep copy), "
                    "udp_multicast (two processes in real time, private network namespace) "
-                   "or socketcan:CHANNEL (two processes in real time) (default: virtual)")
+                   "or socketcan:CHANNEL (two processes in real time) (default: virtual; "
+                   "lockstep with --population)")
     p.add_argument("--realtime", action="store_true",
                    help="pace a one-process run on the wall clock (default: off, as fast as "
                    "possible in simulated time)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="run length in seconds (default: the scenario's duration)")
     p.add_argument("--seed", type=int, default=None, metavar="N",
-                   help="random seed, an integer >= 0 (default: the scenario's seed)")
+                   help="random seed, an integer >= 0 (default: the scenario's seed; with "
+                   "--population the population's seed, default 0)")
+    p.add_argument("--population", type=int, default=None, metavar="N",
+                   help="instead of SCENARIO, draw N walkers (cadence 0.7-1.1 Hz, knee "
+                   "amplitude 0.75-1.15 rad, muscle stiffness 30-100 N m/rad, hip scale "
+                   "0.8-1.2, stride-time CV 1-3 percent, half of them with a cadence step of "
+                   "+-20 percent at half the run) from --seed, run each for --duration "
+                   "(default 60 s) and print every walker's scores and the worst; exit 5 if "
+                   "any walker misses a target (default: off, one scenario)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="with --population: run the walkers in N processes, the same "
+                   "results (default: 1)")
     p.add_argument("--model", default=None, metavar="FILE",
                    help="model.json from exo-codmp fit (default: the bundled synthetic fit)")
     p.add_argument("--can-log", default=None, metavar="FILE",
@@ -161,6 +174,12 @@ def run(args: argparse.Namespace) -> int:
     from exo_codmp.hw.bus import in_private_netns
     from sim_bench.netns import netns_available, netns_command
 
+    if args.population is not None:
+        return run_population_command(args)
+    if args.bus is None:
+        args.bus = "virtual"
+    if args.jobs != 1:
+        raise InputError("--jobs works with --population only", key="--jobs")
     sc = _scenario_from_args(args)
     model = Path(args.model) if args.model else None
     if model is not None:
@@ -214,6 +233,95 @@ def run(args: argparse.Namespace) -> int:
         print_summary(s)
     code, detail = bench_exit(sc, s)
     return finish("bench", code, f"{sc.name}: {detail}")
+
+
+def run_population_command(args: argparse.Namespace) -> int:
+    """``bench --population N``: draw, run and score N walkers (:mod:`sim_bench.population`),
+    print the table (or ``--json``), exit 5 if any walker misses a target."""
+    from exo_codmp.cli.exit_codes import ExitCode
+    from sim_bench.population import TARGETS, run_population, worst_walker
+
+    n = args.population
+    if n < 1:
+        raise InputError(f"must be an integer >= 1, got {n}", key="--population")
+    for flag, given in (("SCENARIO", args.scenario != "nominal"), ("--realtime", args.realtime),
+                        ("--record", args.record is not None),
+                        ("--can-log", args.can_log is not None),
+                        ("--model", args.model is not None)):
+        if given:
+            raise InputError(f"{flag} does not go with --population (every walker runs the "
+                             "nominal scenario's devices with the bundled model)",
+                             key="--population")
+    bus = args.bus or "lockstep"
+    if bus not in ("virtual", "lockstep"):
+        raise InputError(f"--population runs over virtual or lockstep, not {bus}", key="--bus")
+    seed = 0 if args.seed is None else args.seed
+    if seed < 0:
+        raise InputError("must be >= 0", key="--seed")
+    if args.jobs < 1:
+        raise InputError(f"must be an integer >= 1, got {args.jobs}", key="--jobs")
+    duration = 60.0 if args.duration is None else args.duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"must be > 0, got {duration}", key="--duration")
+    settings = {"duration_s": float(duration), "bus": bus}
+    done = [0]
+
+    def progress(r: Mapping[str, Any]) -> None:
+        done[0] += 1
+        verdict = "PASS" if r["pass"] else "FAIL " + ",".join(r["failed"])
+        print(f"bench population seed {seed}: walker {r['index']} done ({done[0]} / {n}): "
+              f"{verdict}", file=sys.stderr, flush=True)
+
+    results = run_population(n, seed, settings, jobs=args.jobs, progress=progress)
+    worst = worst_walker(results)
+    failed = [r["index"] for r in results if not r["pass"]]
+    if args.json:
+        print(json.dumps(_jsonable({"population": n, "seed": seed, "duration_s": duration,
+                                    "bus": bus, "targets": TARGETS, "walkers": results,
+                                    "worst": worst, "passed": n - len(failed),
+                                    "failed": failed})))
+    else:
+        print_population(results, worst, seed=seed, duration_s=duration)
+    if failed:
+        return finish("bench", ExitCode.CHECK_FAILED,
+                      f"population seed {seed}: {len(failed)} of {n} walkers missed a target "
+                      f"(walkers {', '.join(map(str, failed))})")
+    return finish("bench", ExitCode.OK, f"population seed {seed}: all {n} walkers met the "
+                  "targets")
+
+
+def print_population(results: list[dict[str, Any]], worst: Any, *, seed: int,
+                     duration_s: float, file: Any = None) -> None:
+    """The population table: one row per walker, then the worst walker."""
+    file = sys.stdout if file is None else file
+    print(f"bench population: {len(results)} walkers, seed {seed}, {duration_s:g} s each",
+          file=file)
+    head = (f"{'#':>3} {'Hz':>5} {'A rad':>5} {'K':>5} {'hip':>4} {'CV %':>4} {'step':>4} "
+            f"{'track deg':>9} {'int ratio':>9} {'viol':>4} {'limit %':>7}  verdict")
+    print(head, file=file)
+
+    def num(v: Any, fmt: str) -> str:
+        return "n/a" if v is None else format(v, fmt)
+
+    for r in results:
+        w = r["walker"]
+        ratio = num(r["interaction_ratio"], ".3f")
+        if r["cadence_step"]:
+            ratio = f"({ratio})"  # not judged: a cadence step
+        verdict = "PASS" if r["pass"] else "FAIL " + ",".join(r["failed"])
+        print(f"{r['index']:>3} {w['cadence_hz']:>5.3f} {w['knee_amplitude_rad']:>5.3f} "
+              f"{w['muscle_stiffness_nm_rad']:>5.1f} {w['hip_scale']:>4.2f} "
+              f"{100 * w['stride_cv']:>4.1f} {100 * r['cadence_step']:>+4.0f} "
+              f"{num(r['tracking_rmse_deg'], '.3f'):>9} {ratio:>9} "
+              f"{r['torque_limit_violations']:>4} {num(r['at_limit_pct'], '.2f'):>7}  {verdict}",
+              file=file)
+    if worst is not None:
+        print(f"worst: walker {worst['index']} (badness {worst['badness']:.3f}: the largest "
+              "score over its target): tracking "
+              f"{num(worst['tracking_rmse_deg'], '.3f')} deg, interaction ratio "
+              f"{num(worst['interaction_ratio'], '.3f')}, violations "
+              f"{worst['torque_limit_violations']}, at the limit "
+              f"{num(worst['at_limit_pct'], '.2f')} %", file=file)
 
 
 def _rebuild_argv(args: argparse.Namespace) -> list[str]:

@@ -150,6 +150,7 @@ def run_bench(
     twin: bool = True,
     bus: str = "virtual",
     progress: Any = None,
+    settings: Any = None,
 ) -> BenchRun:
     """Run the controller against the bench in one process over python-can ``virtual``
     (default) or the in-process ``lockstep`` transport (:class:`sim_bench.transports.LockstepBus`:
@@ -177,6 +178,9 @@ def run_bench(
     progress:
         A text stream (e.g. ``sys.stderr``) for the progress line (:class:`Progress`), or
         None (default) for none.
+    settings:
+        The controller's :class:`~sim_bench.bench_config.BenchSettings` (None: :data:`BENCH`;
+        a population's tuning runs pass others).
     """
     import can
 
@@ -201,7 +205,7 @@ def run_bench(
             contextlib.ExitStack() as log_files:
         if log_claim is not None:
             listeners.append(open_can_log(str(log_files.enter_context(output_file(log_claim)))))
-        cfg = bench_runtime_config(scenario, model, Path(tmp), channel=ch)
+        cfg = bench_runtime_config(scenario, model, Path(tmp), channel=ch, settings=settings)
         if bus == "lockstep":
             bench = Bench(scenario, channel=ch, interface=LOCKSTEP_INTERFACE,
                           lockstep=not realtime)
@@ -287,7 +291,8 @@ def run_bench(
     if twin and not realtime and any(f.kind == "sensor_spike" for f in scenario.faults):
         clean = scenario.with_changes(faults=tuple(f for f in scenario.faults
                                                    if f.kind != "sensor_spike"))
-        other = run_bench(clean, model_path=model, twin=False, bus=bus, progress=progress)
+        other = run_bench(clean, model_path=model, twin=False, bus=bus, progress=progress,
+                          settings=settings)
         summary["reference_shift_deg"] = reference_shift(scenario, arrays, other.arrays)
     summary["checks"] = checks(scenario, summary, as_fast_as_possible=(
         bus == "lockstep" and not realtime))

@@ -87,6 +87,7 @@ class CoDMPOptions:
     ilc_transient_change: float | None = None
     ilc_cadence_scaled: bool = False
     ilc_cadence_power: float = 1.0
+    ilc_harmonics: int | None = None
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -108,6 +109,10 @@ class CoDMPOptions:
                              key="interaction_sign")
         put("interaction_sign", float(self.interaction_sign))
         finite_int(self.stride_window, "stride_window", lo=1, hi=8)
+        if self.ilc_harmonics is not None:
+            # bounded by the ILC's bins (n_bins // 2) when the reference is built
+            put("ilc_harmonics", finite_int(self.ilc_harmonics, "ilc_harmonics", lo=1,
+                                            hi=1000))
         ft = self.forcing_table
         if isinstance(ft, str):
             if ft != "auto":

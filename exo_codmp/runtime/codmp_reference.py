@@ -35,7 +35,10 @@ is ``phase_gain``. The lock may stop the DMP phase but never runs it backwards. 
 update of a cycle whose stride differs from the one before can be de-weighted
 (``ilc_transient_change``): the transient of a cadence change does not repeat, so learning it
 costs the cycles after it (docs/runtime.md, "Phase estimation and cadence changes", has the
-measurements). The DMP's forcing term is read from a table (``forcing_table`` points) and
+measurements). With ``ilc_harmonics`` the learned table is low-pass filtered after every
+update (only the first harmonics of the gait cycle kept: a zero-phase Q-filter), so its
+high-harmonic, bin-to-bin part cannot grow into ``ilc_bound``. The DMP's forcing term is
+read from a table (``forcing_table`` points) and
 the ILC in plain floats: one :meth:`CoDMPReference.update` costs about 9 µs. Online
 incremental regression
 (Eqs. 8-10, the DMP layer's :class:`~exo_codmp.dmp.FullRLS`), optional, updates the shape from
@@ -137,6 +140,10 @@ class CoDMPReference:
         if o.ilc_cadence_scaled:
             self._shape = self._curvature_shape(self.ilc.n_bins)
         self._shape_per_rad = self.ilc.n_bins / TWO_PI
+        self.ilc_harmonics = o.ilc_harmonics
+        self._lowpass: np.ndarray | None = None
+        if o.ilc_harmonics is not None:
+            self._lowpass = self._harmonic_lowpass(self.ilc.n_bins, o.ilc_harmonics)
         self._ilc0 = self.ilc.to_dict()
         self._weights0 = dmp.weights.copy()
         self.rls: Any = None
@@ -242,6 +249,17 @@ class CoDMPReference:
                              key="reference.ilc_cadence_scaled")
         return [float(v) for v in d2 / rms]
 
+    @staticmethod
+    def _harmonic_lowpass(n_bins: int, harmonics: int) -> np.ndarray:
+        """The (n_bins, n_bins) matrix that keeps harmonics 0..``harmonics`` of the gait
+        cycle of a per-bin table: a zero-phase low-pass Q-filter (circular, idempotent)."""
+        if harmonics > n_bins // 2:
+            raise InputError(f"must be <= {n_bins // 2} (half the ILC's {n_bins} phase bins), "
+                             f"got {harmonics}", key="reference.ilc_harmonics")
+        spec = np.fft.rfft(np.eye(n_bins), axis=0)
+        spec[harmonics + 1:] = 0.0
+        return np.asarray(np.fft.irfft(spec, n=n_bins, axis=0))
+
     def _cadence_update(self, weight: float) -> None:
         """Eq. 16 for the cadence-scaled channel: the part of the cycle's error along
         ``s y''(phi)`` (``s = (omega_stride / omega_model)^p``) is taken out of the ILC
@@ -305,6 +323,11 @@ class CoDMPReference:
             if self.ilc_cadence_scaled:
                 self._cadence_update(w_ilc)
             ilc.end_cycle(w_ilc)  # Eq. 16 at the end of every gait cycle
+            lp = self._lowpass
+            if lp is not None:  # the Q-filter's low-pass: Q P (F_c + L e), then the bound
+                ff = lp @ ilc.feedforward
+                b = ilc.bound
+                ilc.feedforward = ff if b is None else np.clip(ff, -b, b)
             self.cycles += 1
             if self.rls is not None and self.cycles >= 2:
                 dmp.set_weights(self.rls.weights)
@@ -409,6 +432,7 @@ class CoDMPReference:
             "ilc_transient_change": self.ilc_transient_change,
             "ilc_cadence_scaled": self.ilc_cadence_scaled,
             "ilc_cadence_coef": self.cadence_coef,
+            "ilc_harmonics": self.ilc_harmonics,
             "thigh_phase": self.thigh is not None,
             "thigh_phase_ready": bool(self.thigh is not None and self.thigh.ready),
             "thigh_phase_ticks": self.thigh_ticks,
