@@ -24,6 +24,10 @@ factor, faults injected and detected, safe-stop latency, frames, the final state
 scenario-specific figures (reference shift after a sensor spike, recovery after a cadence
 change) and each scenario expectation checked (``checks``).
 
+``--population N --seed S`` runs N walkers drawn by :mod:`sim_bench.population` instead of a
+scenario and prints every walker's scores and the worst (docs/bench.md, "A population of
+wearers"); exit 5 if any walker misses a target.
+
 Exit status (:mod:`exo_codmp.cli.exit_codes`, :func:`bench_exit`): 0 every check passed and no
 fault the scenario does not expect latched; 3 the controller never enabled; 4 an unexpected
 fault latched; 5 a check failed; 130/143 stopped cleanly by SIGINT/SIGTERM; 2 a bad argument.

@@ -191,7 +191,7 @@ def walker_badness(scores: Mapping[str, Any]) -> float:
     violation or a fault is infinite. Above 1: the walker fails."""
     if scores["torque_limit_violations"] or scores["faults"]:
         return math.inf
-    parts = [v / lim for v, lim in (
+    parts = [v / lim if lim > 0 else (math.inf if v > 0 else 0.0) for v, lim in (
         (scores["tracking_rmse_deg"], TARGETS["tracking_rmse_deg_max"]),
         (scores["interaction_ratio"] if not scores["cadence_step"] else None,
          TARGETS["interaction_ratio_max"]),

@@ -232,3 +232,11 @@ def test_readme_command_table_follows_help_order() -> None:
             assert listed[:len(subs)] == subs, (
                 f"README row for {row[0]}: sub-commands {listed} (exo-codmp {row[0]} --help: "
                 f"{subs})")
+
+
+def test_bench_population_options_are_walked(walk: Walk) -> None:
+    """``exo-codmp bench --population N --seed S [--jobs N]`` (issue 16): its options are in
+    the walk, so the rules above hold for them (help, default, unit)."""
+    assert {"exo-codmp bench --population", "exo-codmp bench --jobs",
+            "exo-codmp bench --seed", "exo-codmp bench --duration"} <= set(walk.options)
+    assert not [p for p in walk.problems if p[0] == "exo-codmp bench"]

@@ -106,7 +106,7 @@ def test_cli_population_json_and_table(capsys: pytest.CaptureFixture[str]) -> No
 def test_cli_population_exit_status_when_a_walker_fails(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     # a target no walker can meet: the run must say so with status 5 (check failed)
-    monkeypatch.setitem(population.TARGETS, "tracking_rmse_deg_max", 0.0)
+    monkeypatch.setitem(population.TARGETS, "tracking_rmse_deg_max", 0.001)
     rc = main(["bench", "--population", "1", "--seed", "2", "--duration", "2"])
     out, err = capsys.readouterr()
     assert rc == 5
