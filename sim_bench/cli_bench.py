@@ -242,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
 def run_population_command(args: argparse.Namespace) -> int:
     """``bench --population N``: draw, run and score N walkers (:mod:`sim_bench.population`),
     print the table (or ``--json``), exit 5 if any walker misses a target."""
-    from exo_codmp.cli.exit_codes import ExitCode
+    from exo_codmp.cli.exit_codes import ExitCode, signal_from_reason
     from sim_bench.population import TARGETS, run_population, worst_walker
 
     n = args.population
@@ -277,6 +277,7 @@ def run_population_command(args: argparse.Namespace) -> int:
               f"{verdict}", file=sys.stderr, flush=True)
 
     results = run_population(n, seed, settings, jobs=args.jobs, progress=progress)
+    stopped = next((r["stopped"] for r in results if r["stopped"] is not None), None)
     worst = worst_walker(results)
     failed = [r["index"] for r in results if not r["pass"]]
     if args.json:
@@ -286,6 +287,10 @@ def run_population_command(args: argparse.Namespace) -> int:
                                     "failed": failed})))
     else:
         print_population(results, worst, seed=seed, duration_s=duration)
+    interrupted = signal_from_reason(stopped)
+    if interrupted is not None:
+        return finish("bench", interrupted, f"population seed {seed}: stopped by a signal "
+                      f"after {len(results)} of {n} walkers (the last one not whole)")
     if failed:
         return finish("bench", ExitCode.CHECK_FAILED,
                       f"population seed {seed}: {len(failed)} of {n} walkers missed a target "

@@ -163,6 +163,8 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
         "torque_limit_nm": float(s["torque_limit_nm"]),
         "faults": sorted({f["reason"] for f in s["faults_detected"]}),
         "ilc_feedforward_max_abs": s["reference"].get("ilc_feedforward_max_abs"),
+        # a clean stop on SIGINT/SIGTERM ("signal SIGTERM"): the run is not whole
+        "stopped": (s.get("stopped") or {}).get("reason"),
     }
     checks = {
         "tracking": _at_most(scores["tracking_rmse_deg"], TARGETS["tracking_rmse_deg_max"]),
@@ -172,6 +174,7 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
             "torque_limit_violations_max"],
         "at_limit": _at_most(at_pct, TARGETS["at_limit_pct_max"]),
         "no_fault": not scores["faults"],
+        "whole_run": scores["stopped"] is None,
     }
     scores["checks"] = checks
     scores["failed"] = [k for k, v in checks.items() if v is False]
@@ -188,8 +191,8 @@ def _at_most(value: float | None, limit: float) -> bool | None:
 def walker_badness(scores: Mapping[str, Any]) -> float:
     """How far a walker is from failing: the largest of its judged scores over their
     targets (tracking / 2 deg, ratio / 0.5 on a steady walker, at-limit share / 2 %); a
-    violation or a fault is infinite. Above 1: the walker fails."""
-    if scores["torque_limit_violations"] or scores["faults"]:
+    violation, a fault or a run stopped by a signal is infinite. Above 1: the walker fails."""
+    if scores["torque_limit_violations"] or scores["faults"] or scores.get("stopped"):
         return math.inf
     parts = [v / lim if lim > 0 else (math.inf if v > 0 else 0.0) for v, lim in (
         (scores["tracking_rmse_deg"], TARGETS["tracking_rmse_deg_max"]),
@@ -212,7 +215,8 @@ def run_population(n: int, seed: int, settings: Mapping[str, Any] | None = None,
                    ) -> list[dict[str, Any]]:
     """Draw ``n`` walkers of population ``seed`` and score each (:func:`score_walker`),
     in index order; ``jobs`` > 1 runs them in that many processes (the same results).
-    ``progress`` is called with each walker's scores as it finishes."""
+    ``progress`` is called with each walker's scores as it finishes. A run stopped by
+    SIGINT/SIGTERM (its ``stopped`` reason) ends the local loop after that walker."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InputError(f"must be an integer >= 1, got {n!r}", key="--population")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -228,6 +232,8 @@ def run_population(n: int, seed: int, settings: Mapping[str, Any] | None = None,
             results.append(r)
             if progress is not None:
                 progress(r)
+            if r["stopped"] is not None:  # stopped by a signal: no further walker
+                break
         return results
     from concurrent.futures import ProcessPoolExecutor, as_completed
 

@@ -211,3 +211,24 @@ def test_the_ilc_lowpass_keeps_the_first_harmonics_of_the_cycle() -> None:
         CoDMPOptions(ilc_harmonics=0)
     assert err.value.key == "ilc_harmonics"
     assert CoDMPOptions(ilc_harmonics=10).ilc_harmonics == 10
+
+
+def test_a_walker_stopped_by_a_signal_ends_the_population(monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    """A run the bench's loop stopped cleanly on SIGTERM (its summary's stop reason) is not
+    a whole walker: the local loop runs no further walker and the command exits 143."""
+    real = population.score_walker
+    calls: list[int] = []
+
+    def stopped_run(spec: dict, run_settings: dict, seed: int) -> dict:
+        calls.append(spec["index"])
+        r = real(spec, run_settings, seed)
+        return {**r, "stopped": "signal SIGTERM", "pass": False,
+                "badness": population.walker_badness({**r, "stopped": "signal SIGTERM"})}
+
+    monkeypatch.setattr(population, "score_walker", stopped_run)
+    rc = main(["bench", "--population", "3", "--seed", "1", "--duration", "1"])
+    assert calls == [0]
+    assert rc == 143
+    assert "stopped by a signal after 1 of 3 walkers" in capsys.readouterr().err
