@@ -164,7 +164,7 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
         "faults": sorted({f["reason"] for f in s["faults_detected"]}),
         "ilc_feedforward_max_abs": s["reference"].get("ilc_feedforward_max_abs"),
         # a clean stop on SIGINT/SIGTERM ("signal SIGTERM"): the run is not whole
-        "stopped": (s.get("stopped") or {}).get("reason"),
+        "stopped": _signal_stop(s),
     }
     checks = {
         "tracking": _at_most(scores["tracking_rmse_deg"], TARGETS["tracking_rmse_deg_max"]),
@@ -181,6 +181,12 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
     scores["pass"] = not scores["failed"]
     scores["badness"] = walker_badness(scores)
     return scores
+
+
+def _signal_stop(summary: Mapping[str, Any]) -> str | None:
+    """The stop reason of a run a signal ended (``"signal SIGTERM"``), else None."""
+    reason = (summary.get("stopped") or {}).get("reason")
+    return reason if isinstance(reason, str) and reason.startswith("signal") else None
 
 
 def _at_most(value: float | None, limit: float) -> bool | None:
