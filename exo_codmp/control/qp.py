@@ -263,6 +263,9 @@ class TrackingController:
                                  if n == 1 else None)
         self.last_ok = True
         self.last_fallback = False
+        #: the last step's inputs were numbers of the right sizes, every one finite (as were
+        #: the model terms they gave); False: the tick was ``non_finite_input``
+        self.last_inputs_accepted = True
         self.last_status = "init"
         self.stats = ControllerStats()
         # scales of the normalised OSQP variables (module docstring, "Scaling")
@@ -467,6 +470,7 @@ class TrackingController:
             ok = self._prepare(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref, tau_interaction)
         except (TypeError, ValueError, IndexError, ArithmeticError):
             ok = False  # not numbers, or not indexable
+        self.last_inputs_accepted = ok
         if not ok:
             st.non_finite += 1
             self._book("non_finite_input", False, False)

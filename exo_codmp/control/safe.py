@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from mypy_extensions import mypyc_attr
-
 from exo_codmp.config import ControllerConfig, SafetyConfig, check_controller_within_safety
 from exo_codmp.control.qp import TrackingController
 from exo_codmp.model.leg import LegModel
@@ -21,7 +19,6 @@ from exo_codmp.safety.monitor import SafetyInputs, SafetyMonitor, SafetyState
 __all__ = ["ControlInputs", "SafeController"]
 
 
-@mypyc_attr(native_class=False)  # a SafetyInputs (a non-native class) with the model's state
 @dataclass(slots=True, kw_only=True)
 class ControlInputs(SafetyInputs):
     """One tick's inputs of :meth:`SafeController.step`: the safety monitor's
@@ -127,28 +124,32 @@ class SafeController:
         or stale input, an out-of-range value or a flag latches a named fault.
         """
         mon = self.monitor
+        tc = self.controller
         limits = mon.limits_nm(now_s) if now_s - now_s == 0.0 else self._zero_limits_nm
         q, qd, qdd_measured = inp.q, inp.qd, inp.qdd_measured
-        q_ref, qd_ref, qdd_ref = inp.q_ref, inp.qd_ref, inp.qdd_ref
-        tau = self.controller.step(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref,
-                                   inp.interaction_nm, tau_prev=mon.command_nm,
-                                   tau_limit_nm=limits)
-        # the monitor's own view: the actuated joints' state, everything else that must be
-        # finite (the references, the measured joints' state and accelerations), the request
+        tau = tc.step(q, qd, qdd_measured, inp.q_ref, inp.qd_ref, inp.qdd_ref,
+                      inp.interaction_nm, tau_prev=mon.command_nm, tau_limit_nm=limits)
+        # the monitor's own view: the actuated joints' state and the request; the values
+        # only the QP reads (references, the measured joints' state and accelerations) go
+        # into ``other`` when the QP refused them (the QP checked them all finite otherwise,
+        # and they reach the command only through the request, which the monitor checks)
         jq, jqd = inp.joint_q_rad, inp.joint_qd_rad_s
         try:
             for k, i in self._act_joints:
                 jq[k] = q[i]
                 jqd[k] = qd[i]
-            other = [*q_ref, *qd_ref, *qdd_ref]
-            if qdd_measured is not None:
-                other.extend(qdd_measured)
-            for i in self._meas_idx:
-                other.append(q[i])
-                other.append(qd[i])
-            inp.other = other
+            if tc.last_inputs_accepted:
+                inp.other = ()
+            else:
+                other = [*inp.q_ref, *inp.qd_ref, *inp.qdd_ref]
+                if qdd_measured is not None:
+                    other.extend(qdd_measured)
+                for i in self._meas_idx:
+                    other.append(q[i])
+                    other.append(qd[i])
+                inp.other = other
         except (IndexError, TypeError):
             jq[:] = [math.nan] * len(jq)  # unreadable inputs: a NON_FINITE_INPUT fault
         inp.torque_request_nm = tau
-        inp.solver_ok = not self.controller.last_fallback
+        inp.solver_ok = not tc.last_fallback
         return mon.step(now_s, inp)

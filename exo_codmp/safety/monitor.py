@@ -30,8 +30,6 @@ from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from typing import Any
 
-from mypy_extensions import mypyc_attr
-
 from exo_codmp.config import SafetyConfig
 from exo_codmp.errors import InputError
 
@@ -107,12 +105,14 @@ FAULT_REACTIONS: dict[FaultReason, Reaction] = {
 }
 
 
-@mypyc_attr(native_class=False)  # filled by callers with anything: checked by value
 @dataclass(slots=True)
 class SafetyInputs:
     """One tick's inputs, filled in place by the caller (no allocation per tick).
 
     Lists hold one float per actuated joint. Times are seconds on the caller's time base.
+    The monitor judges the values (NaN, inf, stale, out of range); their types are the
+    annotated ones (in the compiled core a native class: setting a field to another type
+    raises ``TypeError`` there).
     """
 
     n_joints: int = 1
@@ -181,6 +181,8 @@ class SafetyMonitor:
         self._faults: list[FaultReason] = []
         self._active: AbstractSet[FaultReason] = _NONE
         self._cmd = [0.0] * n
+        #: the last command (N·m per joint), as :meth:`step` returned it
+        self.command_nm: tuple[float, ...] = (0.0,) * n
         self._t_enter = 0.0
         self._fade_from = list(self._tau_max)
         self._last_now = -math.inf
@@ -242,10 +244,6 @@ class SafetyMonitor:
     @property
     def active_conditions(self) -> frozenset[FaultReason]:
         return frozenset(self._active)
-
-    @property
-    def command_nm(self) -> tuple[float, ...]:
-        return tuple(self._cmd)
 
     @property
     def counts(self) -> dict[FaultReason, int]:
@@ -319,74 +317,102 @@ class SafetyMonitor:
         return (0.0,) * self.n
 
     # ------------------------------------------------------------------ the tick
-    def _all_clear(self, now_s: float, inp: SafetyInputs) -> bool:
-        """True only if no fault condition holds (the common tick, checked in one pass of
-        comparisons); False means "look closely" (:meth:`_conditions` names the reasons).
-
-        Every comparison is written so that NaN fails it; finiteness of every value is
-        checked through one sum (finite only if every term is; an overflow just sends the
-        tick to the full check).
-        """
-        if (inp.actuator_error or inp.bus_error or inp.deadline_missed or inp.operator_stop
-                or not inp.solver_ok or not now_s >= self._last_now):
-            return False
-        n = self.n
-        q, qd, ti, req = (inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm,
-                          inp.torque_request_nm)
-        if not (len(q) == n and len(qd) == n and len(ti) == n and len(req) == n):
-            return False
-        if not abs(now_s - inp.actuator_t_s) <= self._to_act:
-            return False
-        temp = inp.actuator_temperature_c
-        if not temp <= self._temp_max:
-            return False
-        # the sensors that have a timeout are fresh (NaN fails every comparison: a time that
-        # passes its timeout is finite, and so is now_s)
-        to = self._to_int
-        if to is not None and not abs(now_s - inp.interaction_t_s) <= to:
-            return False
-        to = self._to_imu
-        if to is not None:
-            t_opt = inp.imu_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to:
-                return False
-        to = self._to_foot
-        if to is not None:
-            t_opt = inp.foot_t_s
-            if t_opt is None or not abs(now_s - t_opt) <= to:
-                return False
-        # every other value is finite (math.fsum: plain floats even from numpy scalars; a
-        # finite overflow raises and sends the tick to the full check)
-        total = math.fsum([temp, *q, *qd, *ti, *req, *inp.other])
-        if not total - total == 0.0:
-            return False
-        qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
-        for i in range(n):
-            if not (qmin[i] <= q[i] <= qmax[i] and abs(qd[i]) <= qdmax[i]
-                    and abs(ti[i]) <= imax[i]):
-                return False
-        return True
-
     def _conditions(self, now_s: float, inp: SafetyInputs) -> AbstractSet[FaultReason]:
+        """Every fault condition that holds at ``now_s``, by name (the shared empty set on
+        the common tick, when none does); advances the deadline and solver streaks and the
+        stuck-sensor check.
+
+        One pass: every comparison is written so that NaN fails it, and finiteness is judged
+        through one sum (finite only if every term is), term by term only when the sum is not
+        finite (a NaN or inf, or an overflow of finite values, which is no fault). A clock
+        that is not finite or goes back is CLOCK_ERROR alone; inputs of the wrong sizes or
+        that are not numbers are NON_FINITE_INPUT alone (nothing else can be judged then).
+        """
+        found: set[FaultReason] = set()
+        add = found.add
+        if not (now_s - now_s == 0.0 and now_s >= self._last_now):
+            add(FaultReason.CLOCK_ERROR)
+        else:
+            n = self.n
+            q, qd, ti, req = (inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm,
+                              inp.torque_request_nm)
+            try:
+                if not (len(q) == n and len(qd) == n and len(ti) == n and len(req) == n):
+                    raise IndexError("sizes")
+                temp = inp.actuator_temperature_c
+                other = inp.other
+                try:
+                    total = math.fsum([temp, *q, *qd, *ti, *req, *other])
+                    finite = total - total == 0.0
+                except (ValueError, OverflowError):  # inf - inf, or finite values that overflow
+                    finite = False
+                if not finite:
+                    isf = math.isfinite
+                    finite = (all(map(isf, q)) and all(map(isf, qd)) and all(map(isf, ti))
+                              and all(map(isf, req)) and all(map(isf, other)) and isf(temp))
+                # staleness: |now - t| > timeout (a time from the future is stale too); a time that
+                # passes is finite (now is), one that fails may be non-finite too
+                t_act = inp.actuator_t_s
+                if not abs(now_s - t_act) <= self._to_act:
+                    add(FaultReason.STALE_ACTUATOR)
+                    finite = finite and math.isfinite(t_act)
+                to = self._to_int
+                if to is not None:
+                    t_int = inp.interaction_t_s
+                    if not abs(now_s - t_int) <= to:
+                        add(FaultReason.STALE_INTERACTION_SENSOR)
+                        finite = finite and math.isfinite(t_int)
+                to = self._to_imu
+                if to is not None:
+                    t_opt = inp.imu_t_s
+                    if t_opt is None or not abs(now_s - t_opt) <= to:
+                        add(FaultReason.STALE_IMU)
+                        finite = finite and (t_opt is None or math.isfinite(t_opt))
+                to = self._to_foot
+                if to is not None:
+                    t_opt = inp.foot_t_s
+                    if t_opt is None or not abs(now_s - t_opt) <= to:
+                        add(FaultReason.STALE_FOOT)
+                        finite = finite and (t_opt is None or math.isfinite(t_opt))
+                if not finite:
+                    add(FaultReason.NON_FINITE_INPUT)
+                qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
+                for i in range(n):
+                    if not qmin[i] <= q[i] <= qmax[i]:
+                        add(FaultReason.POSITION_LIMIT)
+                    if not abs(qd[i]) <= qdmax[i]:
+                        add(FaultReason.VELOCITY_LIMIT)
+                    if not abs(ti[i]) <= imax[i]:
+                        add(FaultReason.INTERACTION_TORQUE_LIMIT)
+                if not temp <= self._temp_max:
+                    add(FaultReason.OVER_TEMPERATURE)
+                if inp.actuator_error:
+                    add(FaultReason.ACTUATOR_ERROR)
+                if inp.bus_error:
+                    add(FaultReason.BUS_ERROR)
+                if inp.deadline_missed:
+                    self._deadline_streak += 1
+                    if self._deadline_streak >= self.config.max_deadline_misses:
+                        add(FaultReason.DEADLINE_MISS)
+                else:
+                    self._deadline_streak = 0
+                if inp.solver_ok:
+                    self._solver_streak = 0
+                else:
+                    self._solver_streak += 1
+                    if self._solver_streak >= self.config.max_solver_failures:
+                        add(FaultReason.SOLVER_FAILURE_STREAK)
+                if inp.operator_stop:
+                    add(FaultReason.OPERATOR_STOP)
+            except (TypeError, ValueError, IndexError):
+                found.clear()
+                add(FaultReason.NON_FINITE_INPUT)
         try:
-            clear = self._all_clear(now_s, inp)
-        except (TypeError, ValueError, ArithmeticError):
-            clear = False
-        if clear:
-            # what the full check does with deadline_missed False and solver_ok True
-            self._deadline_streak = 0
-            self._solver_streak = 0
             if self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s):
-                return {FaultReason.SENSOR_STUCK}
-            return _NONE
-        found = self._all_conditions(now_s, inp)
-        try:
-            stuck = self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s)
+                add(FaultReason.SENSOR_STUCK)
         except (TypeError, ValueError, IndexError, ArithmeticError):
-            stuck = False  # unreadable inputs: NON_FINITE_INPUT names them
-        if stuck:
-            found.add(FaultReason.SENSOR_STUCK)
-        return found
+            pass  # unreadable inputs: NON_FINITE_INPUT names them
+        return found if found else _NONE
 
     # ------------------------------------------------------------------ stuck sensor
     def interaction_stuck(self, now_s: float, interaction_nm: Sequence[float],
@@ -441,72 +467,6 @@ class SafetyMonitor:
         limit = self._stuck_s
         return limit is not None and m >= limit
 
-    def _all_conditions(self, now_s: float, inp: SafetyInputs) -> set[FaultReason]:
-        """Every fault condition that holds, by name (the full check)."""
-        c = self.config
-        n = self.n
-        found: set[FaultReason] = set()
-        add = found.add
-        isf = math.isfinite
-        if not isf(now_s) or now_s < self._last_now:
-            add(FaultReason.CLOCK_ERROR)
-            return found
-        q, qd, ti, req = (inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm,
-                          inp.torque_request_nm)
-        try:
-            sizes_ok = len(q) == n and len(qd) == n and len(ti) == n and len(req) == n
-            finite = (sizes_ok and all(map(isf, q)) and all(map(isf, qd)) and all(map(isf, ti))
-                      and all(map(isf, req)) and all(map(isf, inp.other))
-                      and isf(inp.actuator_t_s)
-                      and (c.interaction_timeout_s is None or isf(inp.interaction_t_s))
-                      and (c.imu_timeout_s is None or inp.imu_t_s is None
-                           or isf(inp.imu_t_s))
-                      and (c.foot_timeout_s is None or inp.foot_t_s is None
-                           or isf(inp.foot_t_s))
-                      and isf(inp.actuator_temperature_c))
-        except (TypeError, ValueError):
-            sizes_ok = finite = False
-        if not finite:
-            add(FaultReason.NON_FINITE_INPUT)
-            if not sizes_ok:
-                return found
-        # staleness of every input: |now - t| > timeout (a time from the future is stale too);
-        # comparisons are written so that NaN counts as a violation
-        if not abs(now_s - inp.actuator_t_s) <= c.actuator_timeout_s:
-            add(FaultReason.STALE_ACTUATOR)
-        to = c.interaction_timeout_s
-        if to is not None and not abs(now_s - inp.interaction_t_s) <= to:
-            add(FaultReason.STALE_INTERACTION_SENSOR)
-        to = c.imu_timeout_s
-        if to is not None and (inp.imu_t_s is None or not abs(now_s - inp.imu_t_s) <= to):
-            add(FaultReason.STALE_IMU)
-        to = c.foot_timeout_s
-        if to is not None and (inp.foot_t_s is None or not abs(now_s - inp.foot_t_s) <= to):
-            add(FaultReason.STALE_FOOT)
-        qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
-        for i in range(n):
-            if not (qmin[i] <= q[i] <= qmax[i]):
-                add(FaultReason.POSITION_LIMIT)
-            if not (abs(qd[i]) <= qdmax[i]):
-                add(FaultReason.VELOCITY_LIMIT)
-            if not (abs(ti[i]) <= imax[i]):
-                add(FaultReason.INTERACTION_TORQUE_LIMIT)
-        if not inp.actuator_temperature_c <= c.temperature_max_c:
-            add(FaultReason.OVER_TEMPERATURE)
-        if inp.actuator_error:
-            add(FaultReason.ACTUATOR_ERROR)
-        if inp.bus_error:
-            add(FaultReason.BUS_ERROR)
-        self._deadline_streak = self._deadline_streak + 1 if inp.deadline_missed else 0
-        if self._deadline_streak >= c.max_deadline_misses:
-            add(FaultReason.DEADLINE_MISS)
-        self._solver_streak = 0 if inp.solver_ok else self._solver_streak + 1
-        if self._solver_streak >= c.max_solver_failures:
-            add(FaultReason.SOLVER_FAILURE_STREAK)
-        if inp.operator_stop:
-            add(FaultReason.OPERATOR_STOP)
-        return found
-
     def step(self, now_s: float, inputs: SafetyInputs) -> tuple[float, ...]:
         """Check every input, advance the state machine, return the final torque command.
 
@@ -552,31 +512,31 @@ class SafetyMonitor:
             limits = self._tau_max
             for i in range(n):
                 cmd[i] = clip(i, req[i], limits[i])
-            return tuple(cmd)
-        if st is _DISABLED:
+        elif st is _DISABLED:
             # 0, reached at the rate limit (only differs from 0 just after the reset of a
             # DAMPING fault)
+            limits = self._tau_max
             for i in range(n):
-                cmd[i] = clip(i, 0.0, self._tau_max[i])
-            return tuple(cmd)
-        if st is _FAULT:
+                cmd[i] = clip(i, 0.0, limits[i])
+        elif st is _FAULT:
             if self.reaction is Reaction.ZERO_TORQUE:
                 for i in range(n):
                     cmd[i] = 0.0
-                return tuple(cmd)
-            qd = inputs.joint_qd_rad_s
+            else:
+                qd = inputs.joint_qd_rad_s
+                for i in range(n):
+                    v = qd[i] if i < len(qd) else 0.0
+                    target = -self._b[i] * v if math.isfinite(v) else 0.0
+                    cmd[i] = clip(i, target, self._d_max[i])
+        else:
+            limits = self.limits_nm(now)  # ENABLING, SAFE_STOP
+            req = inputs.torque_request_nm
             for i in range(n):
-                v = qd[i] if i < len(qd) else 0.0
-                target = -self._b[i] * v if math.isfinite(v) else 0.0
-                cmd[i] = clip(i, target, self._d_max[i])
-            return tuple(cmd)
-        limits = self.limits_nm(now)  # ENABLING, SAFE_STOP
-        req = inputs.torque_request_nm
-        for i in range(n):
-            cmd[i] = clip(i, req[i], limits[i])
-        if st is _SAFE_STOP and now - self._t_enter >= self._fade_s and not any(cmd):
-            self._state = _DISABLED
-        return tuple(cmd)
+                cmd[i] = clip(i, req[i], limits[i])
+            if st is _SAFE_STOP and now - self._t_enter >= self._fade_s and not any(cmd):
+                self._state = _DISABLED
+        out = self.command_nm = tuple(cmd)
+        return out
 
     def _clip(self, i: int, target: float, limit: float) -> float:
         """Clip ``target`` into ±limit, ±tau_max and the rate box around the last command."""

@@ -1,7 +1,8 @@
-"""The safety monitor's one-pass check (``SafetyMonitor._all_clear``) against its full check
-(``_all_conditions``): "all clear" only when the full check finds no condition at all, for
-any input (NaN, inf, absurd magnitudes, None times, wrong sizes, flags, a clock going back),
-one and two joints, with and without the optional sensors' timeouts."""
+"""The safety monitor's one-pass check (``SafetyMonitor.step`` -> ``active_conditions``)
+against an independent oracle written from the documented rules, condition by condition with
+no sum trick (``reference_conditions`` below), for any input (NaN, inf, absurd magnitudes,
+None times, wrong sizes, flags, a clock going back), one and two joints, with and without the
+optional sensors' timeouts."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from exo_codmp.config import SafetyConfig
-from exo_codmp.safety import SafetyInputs, SafetyMonitor
+from exo_codmp.safety import FaultReason, SafetyInputs, SafetyMonitor
 
 _NUM = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, 0.5]),
                  st.floats(-3.0, 3.0), st.floats(-50.0, 50.0))
@@ -24,6 +25,56 @@ CONFIGS = [SafetyConfig(), SafetyConfig(foot_timeout_s=0.05),
                         tau_rate_max_nm_s=(600.0, 500.0))]
 
 
+def reference_conditions(c: SafetyConfig, n: int, now: float, last_now: float,
+                         inp: SafetyInputs) -> set[FaultReason]:
+    """Every condition docs/safety.md names for one tick of a monitor that has seen no
+    deadline miss or solver failure before: each judged on its own, term by term."""
+    isf = math.isfinite
+    if not isf(now) or now < last_now:
+        return {FaultReason.CLOCK_ERROR}
+    q, qd, ti, req = inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm, inp.torque_request_nm
+    if not (len(q) == n and len(qd) == n and len(ti) == n and len(req) == n):
+        return {FaultReason.NON_FINITE_INPUT}
+    found: set[FaultReason] = set()
+    values = [*q, *qd, *ti, *req, *inp.other, inp.actuator_t_s, inp.actuator_temperature_c]
+    if c.interaction_timeout_s is not None:
+        values.append(inp.interaction_t_s)
+    for t, to in ((inp.imu_t_s, c.imu_timeout_s), (inp.foot_t_s, c.foot_timeout_s)):
+        if to is not None and t is not None:
+            values.append(t)
+    if not all(isf(v) for v in values):
+        found.add(FaultReason.NON_FINITE_INPUT)
+    if not abs(now - inp.actuator_t_s) <= c.actuator_timeout_s:
+        found.add(FaultReason.STALE_ACTUATOR)
+    to = c.interaction_timeout_s
+    if to is not None and not abs(now - inp.interaction_t_s) <= to:
+        found.add(FaultReason.STALE_INTERACTION_SENSOR)
+    for t, to, reason in ((inp.imu_t_s, c.imu_timeout_s, FaultReason.STALE_IMU),
+                          (inp.foot_t_s, c.foot_timeout_s, FaultReason.STALE_FOOT)):
+        if to is not None and (t is None or not abs(now - t) <= to):
+            found.add(reason)
+    pj = c.per_joint
+    for i in range(n):
+        if not pj("q_min_rad", n)[i] <= q[i] <= pj("q_max_rad", n)[i]:
+            found.add(FaultReason.POSITION_LIMIT)
+        if not abs(qd[i]) <= pj("qd_max_rad_s", n)[i]:
+            found.add(FaultReason.VELOCITY_LIMIT)
+        if not abs(ti[i]) <= pj("interaction_max_nm", n)[i]:
+            found.add(FaultReason.INTERACTION_TORQUE_LIMIT)
+    if not inp.actuator_temperature_c <= c.temperature_max_c:
+        found.add(FaultReason.OVER_TEMPERATURE)
+    for flag, reason in ((inp.actuator_error, FaultReason.ACTUATOR_ERROR),
+                         (inp.bus_error, FaultReason.BUS_ERROR),
+                         (inp.operator_stop, FaultReason.OPERATOR_STOP),
+                         (inp.deadline_missed and c.max_deadline_misses <= 1,
+                          FaultReason.DEADLINE_MISS),
+                         (not inp.solver_ok and c.max_solver_failures <= 1,
+                          FaultReason.SOLVER_FAILURE_STREAK)):
+        if flag:
+            found.add(reason)
+    return found
+
+
 FIELDS = ("joint_q_rad", "joint_qd_rad_s", "interaction_nm", "torque_request_nm", "other",
           "actuator_t_s", "interaction_t_s", "imu_t_s", "foot_t_s", "actuator_temperature_c",
           "actuator_error", "bus_error", "deadline_missed", "operator_stop", "solver_ok",
@@ -33,7 +84,7 @@ FIELDS = ("joint_q_rad", "joint_qd_rad_s", "interaction_nm", "torque_request_nm"
 @pytest.mark.parametrize("cfg_i", range(len(CONFIGS)))
 @settings(max_examples=300)
 @given(data=st.data(), changes=st.lists(st.sampled_from(FIELDS), max_size=3))
-def test_quick_check_only_clears_what_the_full_check_clears(
+def test_conditions_are_the_documented_rules(
         cfg_i: int, data: st.DataObject, changes: list[str]) -> None:
     cfg = CONFIGS[cfg_i]
     n = len(cfg.tau_max_nm)
@@ -45,6 +96,7 @@ def test_quick_check_only_clears_what_the_full_check_clears(
         "actuator_temperature_c": 30.0, "actuator_error": False, "bus_error": False,
         "deadline_missed": False, "operator_stop": False, "solver_ok": True}
     now, last_now = 1.0, 0.5
+    valid = dict(vals)
     for name in changes:
         if name in ("joint_q_rad", "joint_qd_rad_s", "interaction_nm", "torque_request_nm",
                     "other"):
@@ -68,24 +120,24 @@ def test_quick_check_only_clears_what_the_full_check_clears(
         else:
             vals[name] = not vals[name]
     inp = SafetyInputs(n_joints=n, **vals)  # type: ignore[arg-type]
-    quick, full = SafetyMonitor(cfg, n), SafetyMonitor(cfg, n)
-    quick._last_now = full._last_now = last_now
-    try:
-        clear = quick._all_clear(now, inp)
-    except (TypeError, ValueError, ArithmeticError):
-        clear = False
-    found = full._all_conditions(now, inp)
-    if clear:  # the quick check may refuse more (e.g. one deadline miss, an overflow)
-        assert found == set(), found
-    assert clear or changes  # the valid tick is cleared
-    # the public path gives the full check's answer either way
-    assert quick._conditions(now, inp) == found
+    mon = SafetyMonitor(cfg, n)
+    if last_now > -math.inf:  # a valid tick at last_now sets the monitor's clock
+        mon.step(last_now, SafetyInputs(n_joints=n, **{**valid, "actuator_t_s": last_now,
+                                                       "interaction_t_s": last_now,
+                                                       "imu_t_s": last_now,
+                                                       "foot_t_s": last_now}))
+        assert mon.active_conditions == frozenset()
+    mon.step(now, inp)
+    assert mon.active_conditions == reference_conditions(cfg, n, now, last_now, inp)
+    assert changes or mon.active_conditions == frozenset()  # the valid tick is clear
 
 
-def test_quick_check_clears_the_nominal_tick() -> None:
-    mon = SafetyMonitor(SafetyConfig(foot_timeout_s=0.05))
+def test_the_nominal_tick_is_clear() -> None:
+    cfg = SafetyConfig(foot_timeout_s=0.05)
+    mon = SafetyMonitor(cfg)
     inp = SafetyInputs(joint_q_rad=[0.5], joint_qd_rad_s=[1.0], interaction_nm=[2.0],
                        torque_request_nm=[3.0], other=[0.1, 0.2, 0.3], actuator_t_s=1.0,
                        interaction_t_s=0.999, imu_t_s=0.995, foot_t_s=0.99)
-    assert mon._all_clear(1.0, inp)
-    assert mon._all_conditions(1.0, inp) == set()
+    mon.step(1.0, inp)
+    assert mon.active_conditions == frozenset()
+    assert reference_conditions(cfg, 1, 1.0, -math.inf, inp) == set()
