@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import can
 
 from exo_codmp.errors import InputError
+from exo_codmp.hw.codec import tuple_maker
 from exo_codmp.hw.profiles import ActuatorProfile, load_actuator_profile
 from exo_codmp.runtime.clock import Clock
 from sim_bench.faults import FaultLink, FaultSpec
@@ -63,6 +64,9 @@ class BenchTruth(NamedTuple):
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self._asdict())
+
+
+_make_truth = tuple_maker(BenchTruth)
 
 
 class Bench:
@@ -220,8 +224,8 @@ class Bench:
         heel, toe, foot_stance, load = walker.foot_truth()
         heel_share = 0.5 if heel and toe else 1.0 if heel else 0.0  # the load split
         act = self.actuator
-        # positional, in field order (keywords cost 2 µs more per tick)
-        truth = BenchTruth(
+        # positional, in field order, without the generated __new__ (tuple_maker)
+        truth = _make_truth((
             self.t_s, q0, q1, q2, v1, v2,  # t_s, hip, knee_human, knee_exo and their rates
             cuff_torque_nm(self._cuff_k, self._cuff_d, plant.last_q, plant.last_v),
             self._tau_act, self._tau_muscle,  # actuator_torque_nm, muscle_torque_nm
@@ -231,7 +235,7 @@ class Bench:
             act.motor_mode, act.temperature_c,
             v0, load * heel_share,  # hip_rate_rad_s, heel_force_n
             load * (1.0 - heel_share) if foot_stance else 0.0,  # toe_force_n
-            heel, toe)  # heel_contact, toe_contact
+            heel, toe))  # heel_contact, toe_contact
         self._truth = truth
         return truth
 

@@ -31,6 +31,7 @@ unsigned. Ranges in a profile are wire ranges.
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import struct
 from collections.abc import Callable, Mapping, Sequence
@@ -142,6 +143,17 @@ class MotorCommand:
 class SpecialCommand:
     motor_id: int
     kind: SpecialKind
+
+
+_NT = TypeVar("_NT", bound=tuple)  # type: ignore[type-arg]
+
+
+def tuple_maker(cls: type[_NT]) -> Callable[[tuple[object, ...]], _NT]:
+    """``make(values)`` == ``cls(*values)`` for a NamedTuple class ``cls``, without the
+    class's generated Python ``__new__`` (``tuple.__new__`` directly: one C call; the
+    per-frame decoders build their readings with it). ``values`` must hold exactly the
+    class's fields, in order: nothing checks it."""
+    return functools.partial(tuple.__new__, cls)  # type: ignore[return-value]
 
 
 class ActuatorState(NamedTuple):
@@ -580,6 +592,7 @@ def _reply_decoder(codec: ActuatorCodec, profile: ActuatorProfile,
     voltage = profile.byte6 == "bus_voltage" and v_range is not None
     error, codes = codec.byte7_error, profile.error_codes
     from_bytes = int.from_bytes
+    make_state = tuple_maker(ActuatorState)
 
     def decode_reply(data: bytes | bytearray, arbitration_id: int, rx_time_s: float = 0.0,
                      latency_s: float | None = None) -> ActuatorState:
@@ -615,8 +628,8 @@ def _reply_decoder(codec: ActuatorCodec, profile: ActuatorProfile,
                 name = codes.get(code)
                 if name is None:
                     name = f"unknown_{code}"
-        return ActuatorState((acc >> s0) & m0, p, v, tau, temp, volt, code, name, rx_time_s,
-                             latency_s)
+        return make_state(((acc >> s0) & m0, p, v, tau, temp, volt, code, name, rx_time_s,
+                           latency_s))
 
     return decode_reply
 
@@ -875,6 +888,7 @@ def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:
                   for i, s in enumerate(sigs) if s.kind != COUNTER)
     flag_items = sigs[status_i].flags if status_i >= 0 else ()
     flag_cache: dict[int, frozenset[str]] = {}
+    make_sample = tuple_maker(SensorSample)
 
     def flags_of(raw: int) -> frozenset[str]:
         got = flag_cache.get(raw)
@@ -903,8 +917,8 @@ def _sensor_decoder(codec: SensorCodec) -> Callable[..., SensorSample]:
                                  reason="range")
             vals.append(x)
         rs = raws[status_i] if status_i >= 0 else 0
-        return SensorSample(tuple(vals), flags_of(rs) if rs else _NO_FLAGS,
-                            raws[counter_i] if counter_i >= 0 else None, rx_time_s)
+        return make_sample((tuple(vals), flags_of(rs) if rs else _NO_FLAGS,
+                            raws[counter_i] if counter_i >= 0 else None, rx_time_s))
 
     return decode
 
