@@ -35,7 +35,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import osqp
@@ -49,9 +49,9 @@ from exo_codmp.model.leg import LegModel
 __all__ = ["ControllerStats", "TrackingController", "acceleration_bounds", "closed_form_1dof",
            "constant_joint_inertia"]
 
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_SOLVED: Final = int(osqp.SolverStatus.OSQP_SOLVED)
 #: status of a tick whose QP data were out of range (not sent to OSQP; see QP_DATA_MAX)
-_DATA_OUT_OF_RANGE = -1000
+_DATA_OUT_OF_RANGE: Final = -1000
 
 
 def closed_form_1dof(m: float, e: float, qdd_des: float, a_lo: float, a_hi: float,

@@ -28,7 +28,7 @@ import math
 from collections.abc import Sequence
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 from exo_codmp.config import SafetyConfig
 from exo_codmp.errors import InputError
@@ -37,7 +37,7 @@ __all__ = ["FAULT_REACTIONS", "FaultReason", "Reaction", "SafetyInputs", "Safety
            "SafetyState", "SafetyVerdict"]
 
 
-_NONE: frozenset[Any] = frozenset()
+_NONE: Final[frozenset[Any]] = frozenset()
 
 
 class SafetyState(enum.Enum):
@@ -79,11 +79,11 @@ class Reaction(enum.Enum):
 
 
 R = Reaction
-_DISABLED = SafetyState.DISABLED
-_ENABLING = SafetyState.ENABLING
-_ACTIVE = SafetyState.ACTIVE
-_SAFE_STOP = SafetyState.SAFE_STOP
-_FAULT = SafetyState.FAULT
+_DISABLED: Final = SafetyState.DISABLED
+_ENABLING: Final = SafetyState.ENABLING
+_ACTIVE: Final = SafetyState.ACTIVE
+_SAFE_STOP: Final = SafetyState.SAFE_STOP
+_FAULT: Final = SafetyState.FAULT
 #: The defined reaction of every fault (ZERO_TORQUE wins when several are latched).
 FAULT_REACTIONS: dict[FaultReason, Reaction] = {
     FaultReason.NON_FINITE_INPUT: R.ZERO_TORQUE,
@@ -180,6 +180,7 @@ class SafetyMonitor:
         self._state = SafetyState.DISABLED
         self._faults: list[FaultReason] = []
         self._active: AbstractSet[FaultReason] = _NONE
+        self._found: set[FaultReason] = set()
         self._cmd = [0.0] * n
         #: the last command (N·m per joint), as :meth:`step` returned it
         self.command_nm: tuple[float, ...] = (0.0,) * n
@@ -328,10 +329,10 @@ class SafetyMonitor:
         that is not finite or goes back is CLOCK_ERROR alone; inputs of the wrong sizes or
         that are not numbers are NON_FINITE_INPUT alone (nothing else can be judged then).
         """
-        found: set[FaultReason] = set()
-        add = found.add
+        found = self._found  # scratch, emptied here: what is returned is _NONE or a copy
+        found.clear()
         if not (now_s - now_s == 0.0 and now_s >= self._last_now):
-            add(FaultReason.CLOCK_ERROR)
+            found.add(FaultReason.CLOCK_ERROR)
         else:
             n = self.n
             q, qd, ti, req = (inp.joint_q_rad, inp.joint_qd_rad_s, inp.interaction_nm,
@@ -354,46 +355,46 @@ class SafetyMonitor:
                 # passes is finite (now is), one that fails may be non-finite too
                 t_act = inp.actuator_t_s
                 if not abs(now_s - t_act) <= self._to_act:
-                    add(FaultReason.STALE_ACTUATOR)
+                    found.add(FaultReason.STALE_ACTUATOR)
                     finite = finite and math.isfinite(t_act)
                 to = self._to_int
                 if to is not None:
                     t_int = inp.interaction_t_s
                     if not abs(now_s - t_int) <= to:
-                        add(FaultReason.STALE_INTERACTION_SENSOR)
+                        found.add(FaultReason.STALE_INTERACTION_SENSOR)
                         finite = finite and math.isfinite(t_int)
                 to = self._to_imu
                 if to is not None:
                     t_opt = inp.imu_t_s
                     if t_opt is None or not abs(now_s - t_opt) <= to:
-                        add(FaultReason.STALE_IMU)
+                        found.add(FaultReason.STALE_IMU)
                         finite = finite and (t_opt is None or math.isfinite(t_opt))
                 to = self._to_foot
                 if to is not None:
                     t_opt = inp.foot_t_s
                     if t_opt is None or not abs(now_s - t_opt) <= to:
-                        add(FaultReason.STALE_FOOT)
+                        found.add(FaultReason.STALE_FOOT)
                         finite = finite and (t_opt is None or math.isfinite(t_opt))
                 if not finite:
-                    add(FaultReason.NON_FINITE_INPUT)
+                    found.add(FaultReason.NON_FINITE_INPUT)
                 qmin, qmax, qdmax, imax = self._q_min, self._q_max, self._qd_max, self._int_max
                 for i in range(n):
                     if not qmin[i] <= q[i] <= qmax[i]:
-                        add(FaultReason.POSITION_LIMIT)
+                        found.add(FaultReason.POSITION_LIMIT)
                     if not abs(qd[i]) <= qdmax[i]:
-                        add(FaultReason.VELOCITY_LIMIT)
+                        found.add(FaultReason.VELOCITY_LIMIT)
                     if not abs(ti[i]) <= imax[i]:
-                        add(FaultReason.INTERACTION_TORQUE_LIMIT)
+                        found.add(FaultReason.INTERACTION_TORQUE_LIMIT)
                 if not temp <= self._temp_max:
-                    add(FaultReason.OVER_TEMPERATURE)
+                    found.add(FaultReason.OVER_TEMPERATURE)
                 if inp.actuator_error:
-                    add(FaultReason.ACTUATOR_ERROR)
+                    found.add(FaultReason.ACTUATOR_ERROR)
                 if inp.bus_error:
-                    add(FaultReason.BUS_ERROR)
+                    found.add(FaultReason.BUS_ERROR)
                 if inp.deadline_missed:
                     self._deadline_streak += 1
                     if self._deadline_streak >= self.config.max_deadline_misses:
-                        add(FaultReason.DEADLINE_MISS)
+                        found.add(FaultReason.DEADLINE_MISS)
                 else:
                     self._deadline_streak = 0
                 if inp.solver_ok:
@@ -401,18 +402,18 @@ class SafetyMonitor:
                 else:
                     self._solver_streak += 1
                     if self._solver_streak >= self.config.max_solver_failures:
-                        add(FaultReason.SOLVER_FAILURE_STREAK)
+                        found.add(FaultReason.SOLVER_FAILURE_STREAK)
                 if inp.operator_stop:
-                    add(FaultReason.OPERATOR_STOP)
+                    found.add(FaultReason.OPERATOR_STOP)
             except (TypeError, ValueError, IndexError):
                 found.clear()
-                add(FaultReason.NON_FINITE_INPUT)
+                found.add(FaultReason.NON_FINITE_INPUT)
         try:
             if self.interaction_stuck(now_s, inp.interaction_nm, inp.joint_qd_rad_s):
-                add(FaultReason.SENSOR_STUCK)
+                found.add(FaultReason.SENSOR_STUCK)
         except (TypeError, ValueError, IndexError, ArithmeticError):
             pass  # unreadable inputs: NON_FINITE_INPUT names them
-        return found if found else _NONE
+        return frozenset(found) if found else _NONE
 
     # ------------------------------------------------------------------ stuck sensor
     def interaction_stuck(self, now_s: float, interaction_nm: Sequence[float],
