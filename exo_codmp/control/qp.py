@@ -35,7 +35,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import osqp
@@ -49,9 +49,9 @@ from exo_codmp.model.leg import LegModel
 __all__ = ["ControllerStats", "TrackingController", "acceleration_bounds", "closed_form_1dof",
            "constant_joint_inertia"]
 
-_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_SOLVED: Final = int(osqp.SolverStatus.OSQP_SOLVED)
 #: status of a tick whose QP data were out of range (not sent to OSQP; see QP_DATA_MAX)
-_DATA_OUT_OF_RANGE = -1000
+_DATA_OUT_OF_RANGE: Final = -1000
 
 
 def closed_form_1dof(m: float, e: float, qdd_des: float, a_lo: float, a_hi: float,
@@ -263,6 +263,9 @@ class TrackingController:
                                  if n == 1 else None)
         self.last_ok = True
         self.last_fallback = False
+        #: the last step's inputs were numbers of the right sizes, every one finite (as were
+        #: the model terms they gave); False: the tick was ``non_finite_input``
+        self.last_inputs_accepted = True
         self.last_status = "init"
         self.stats = ControllerStats()
         # scales of the normalised OSQP variables (module docstring, "Scaling")
@@ -467,6 +470,7 @@ class TrackingController:
             ok = self._prepare(q, qd, qdd_measured, q_ref, qd_ref, qdd_ref, tau_interaction)
         except (TypeError, ValueError, IndexError, ArithmeticError):
             ok = False  # not numbers, or not indexable
+        self.last_inputs_accepted = ok
         if not ok:
             st.non_finite += 1
             self._book("non_finite_input", False, False)
