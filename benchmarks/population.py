@@ -35,6 +35,7 @@ def main() -> int:
     ap.add_argument("-n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--scheduler", default=None, help="a Dask scheduler's address")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--controller", default="{}")
     args = ap.parse_args()
@@ -42,12 +43,16 @@ def main() -> int:
     settings = {"duration_s": args.duration, "controller": controller}
     clock = MonotonicClock()
     t0 = clock.now()
-    results = run_population(args.n, args.seed, settings, jobs=args.jobs,
-                             progress=lambda r: _line({"name": "walker", **r}))
+    run = run_population(args.n, args.seed, settings, jobs=args.jobs,
+                         scheduler=args.scheduler, progress=sys.stderr, clock=clock)
     wall = clock.now() - t0
+    results = run.walkers
+    for r in results:
+        _line({"name": "walker", **r})
     _line({"name": "worst", **worst_walker(results)})
     _line({"name": "population", "n": args.n, "seed": args.seed,
            "passed": sum(1 for r in results if r["pass"]), "duration_s": args.duration,
+           "tasks_failed": len(run.campaign.failures), "mode": run.campaign.mode,
            "controller": dataclasses.asdict(dataclasses.replace(BENCH, **controller)),
            "wall_s": round(wall, 1), "unix_time": round(time.time())})
     return 0

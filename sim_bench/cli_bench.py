@@ -44,7 +44,6 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -93,9 +92,13 @@ def register(subparsers: argparse._SubParsersAction[Any]) -> None:
                    "+-20 percent at half the run) from --seed, run each for --duration "
                    "(default 60 s) and print every walker's scores and the worst; exit 5 if "
                    "any walker misses a target (default: off, one scenario)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="with --population: run the walkers in N processes, the same "
-                   "results (default: 1)")
+    from exo_codmp.campaign import add_campaign_arguments
+
+    add_campaign_arguments(p)  # --jobs N / --scheduler ADDRESS, for --population
+    p.add_argument("--campaign", metavar="DIR", default=None,
+                   help="with --population: a resumable campaign folder (docs/campaigns.md): "
+                   "every finished walker is kept there as it ends, a rerun computes only "
+                   "the missing ones, population.json is written at the end (default: none)")
     p.add_argument("--model", default=None, metavar="FILE",
                    help="model.json from exo-codmp fit (default: the bundled synthetic fit)")
     p.add_argument("--can-log", default=None, metavar="FILE",
@@ -182,8 +185,10 @@ def run(args: argparse.Namespace) -> int:
         return run_population_command(args)
     if args.bus is None:
         args.bus = "virtual"
-    if args.jobs != 1:
-        raise InputError("--jobs works with --population only", key="--jobs")
+    for flag, given in (("--jobs", args.jobs != 1), ("--scheduler", args.scheduler is not None),
+                        ("--campaign", args.campaign is not None)):
+        if given:
+            raise InputError(f"{flag} works with --population only", key=flag)
     sc = _scenario_from_args(args)
     model = Path(args.model) if args.model else None
     if model is not None:
@@ -268,29 +273,46 @@ def run_population_command(args: argparse.Namespace) -> int:
     if not (math.isfinite(duration) and duration > 0):
         raise InputError(f"must be > 0, got {duration}", key="--duration")
     settings = {"duration_s": float(duration), "bus": bus}
-    done = [0]
+    from exo_codmp.campaign import CampaignFolder, campaign_exit, check_scheduler
+    from exo_codmp.runtime.clock import MonotonicClock
+    from sim_bench.population import WalkerStopped
 
-    def progress(r: Mapping[str, Any]) -> None:
-        done[0] += 1
-        verdict = "PASS" if r["pass"] else "FAIL " + ",".join(r["failed"])
-        print(f"bench population seed {seed}: walker {r['index']} done ({done[0]} / {n}): "
-              f"{verdict}", file=sys.stderr, flush=True)
-
-    results = run_population(n, seed, settings, jobs=args.jobs, progress=progress)
-    stopped = next((r["stopped"] for r in results if r["stopped"] is not None), None)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)  # before any work
+    folder = None
+    if args.campaign is not None:
+        folder = CampaignFolder.open(args.campaign, command="bench population", force=args.force)
+    try:
+        run = run_population(n, seed, settings, jobs=args.jobs, scheduler=args.scheduler,
+                             folder=folder, progress=sys.stderr, clock=MonotonicClock())
+    except WalkerStopped as stop:
+        if folder is not None:
+            folder.release()
+        keep = (f"; the finished walkers are kept in {args.campaign}, a rerun computes only "
+                "the rest" if folder is not None else "")
+        return finish("bench", signal_from_reason(stop.reason) or ExitCode.INTERRUPTED_SIGINT,
+                      f"population seed {seed}: stopped by a signal ({stop.reason}){keep}")
+    results = run.walkers
     worst = worst_walker(results)
     failed = [r["index"] for r in results if not r["pass"]]
+    doc = {"population": n, "seed": seed, "duration_s": duration, "bus": bus,
+           "targets": TARGETS, "walkers": results, "worst": worst,
+           "passed": len(results) - len(failed), "failed": failed,
+           "tasks_failed": [f.to_json() for f in run.campaign.failures],
+           "reused": run.campaign.reused}
+    if folder is not None:
+        if run.campaign.ok:
+            folder.write_output("population.json", (json.dumps(_jsonable(doc), indent=1)
+                                                    + "\n").encode("utf-8"))
+            folder.finish()
+        else:
+            folder.release()
     if args.json:
-        print(json.dumps(_jsonable({"population": n, "seed": seed, "duration_s": duration,
-                                    "bus": bus, "targets": TARGETS, "walkers": results,
-                                    "worst": worst, "passed": n - len(failed),
-                                    "failed": failed})))
+        print(json.dumps(_jsonable(doc)))
     else:
         print_population(results, worst, seed=seed, duration_s=duration)
-    interrupted = signal_from_reason(stopped)
-    if interrupted is not None:
-        return finish("bench", interrupted, f"population seed {seed}: stopped by a signal "
-                      f"after {len(results)} of {n} walkers (the last one not whole)")
+    if not run.campaign.ok:
+        return campaign_exit("bench", run.campaign)
     if failed:
         return finish("bench", ExitCode.CHECK_FAILED,
                       f"population seed {seed}: {len(failed)} of {n} walkers missed a target "

@@ -11,8 +11,8 @@ walker ``i`` is the same in any population of that seed, whatever ``N`` and in a
 the bundled ``nominal`` scenario's devices and plant with the walker replaced) and returns a
 plain dict of its scores and verdicts: a top-level, picklable, pure function of
 ``(spec, settings, seed)`` (plain dicts and an int in, a plain dict out), which a campaign
-layer may call in other processes. :func:`run_population` draws, scores (a local loop, or a
-process pool with ``jobs`` > 1) and ranks them; :func:`worst_walker` names the worst.
+layer calls in other processes. :func:`run_population` draws and scores them as a campaign
+(local processes or Dask, resumable: docs/campaigns.md); :func:`worst_walker` names the worst.
 
 Scores (docs/bench.md, "A population of wearers"): the tracking RMSE (deg) while ACTIVE; the
 RMS interaction torque of the last 5 gait cycles over the first 5 (judged on steady walkers
@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -35,8 +35,8 @@ import numpy as np
 from exo_codmp.errors import InputError
 
 __all__ = ["AT_LIMIT_FRACTION", "CADENCE_STEPS", "DEFAULT_SETTINGS", "POPULATION_STREAM",
-           "RANGES", "TARGETS", "draw_population", "draw_walker", "run_population",
-           "score_walker", "walker_badness", "worst_walker"]
+           "RANGES", "TARGETS", "PopulationRun", "WalkerStopped", "draw_population",
+           "draw_walker", "run_population", "score_walker", "walker_badness", "worst_walker"]
 
 #: The generator stream of a population's walkers: ``default_rng([S, i, POPULATION_STREAM])``.
 POPULATION_STREAM = 0x9091
@@ -163,9 +163,10 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
         "torque_limit_nm": float(s["torque_limit_nm"]),
         "faults": sorted({f["reason"] for f in s["faults_detected"]}),
         "ilc_feedforward_max_abs": s["reference"].get("ilc_feedforward_max_abs"),
-        # a clean stop on SIGINT/SIGTERM ("signal SIGTERM"): the run is not whole
-        "stopped": _signal_stop(s),
     }
+    stopped = _signal_stop(s)
+    if stopped is not None:  # a clean stop on SIGINT/SIGTERM: the run is not whole
+        raise WalkerStopped(stopped)
     checks = {
         "tracking": _at_most(scores["tracking_rmse_deg"], TARGETS["tracking_rmse_deg_max"]),
         "interaction": (_at_most(scores["interaction_ratio"], TARGETS["interaction_ratio_max"])
@@ -174,7 +175,6 @@ def score_walker(spec: Mapping[str, Any], settings: Mapping[str, Any] | None,
             "torque_limit_violations_max"],
         "at_limit": _at_most(at_pct, TARGETS["at_limit_pct_max"]),
         "no_fault": not scores["faults"],
-        "whole_run": scores["stopped"] is None,
     }
     scores["checks"] = checks
     scores["failed"] = [k for k, v in checks.items() if v is False]
@@ -215,14 +215,40 @@ def worst_walker(results: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | No
     return max(results, key=lambda r: (r["badness"], -r["index"]))
 
 
+class WalkerStopped(BaseException):
+    """A walker's run was ended by SIGINT/SIGTERM (the bench's clean stop): not a result.
+
+    A ``BaseException`` like :class:`KeyboardInterrupt`, so the campaign layer neither
+    records it as a finished task (a rerun computes that walker again) nor as a task that
+    raised: it ends the population."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclasses.dataclass(frozen=True)
+class PopulationRun:
+    """What :func:`run_population` gives: the walkers' scores in index order (the walkers
+    whose task failed are missing) and the campaign's own result (reused, failures)."""
+
+    walkers: list[dict[str, Any]]
+    campaign: Any  # exo_codmp.campaign.CampaignResult
+
+
 def run_population(n: int, seed: int, settings: Mapping[str, Any] | None = None, *,
-                   jobs: int = 1,
-                   progress: Callable[[Mapping[str, Any]], None] | None = None
-                   ) -> list[dict[str, Any]]:
-    """Draw ``n`` walkers of population ``seed`` and score each (:func:`score_walker`),
-    in index order; ``jobs`` > 1 runs them in that many processes (the same results).
-    ``progress`` is called with each walker's scores as it finishes. A run stopped by
-    SIGINT/SIGTERM (its ``stopped`` reason) ends the local loop after that walker."""
+                   jobs: int = 1, scheduler: str | None = None, folder: Any = None,
+                   progress: Any = None, clock: Any = None) -> PopulationRun:
+    """Draw ``n`` walkers of population ``seed`` and score each (:func:`score_walker`) as a
+    campaign (:func:`exo_codmp.campaign.run_campaign`, docs/campaigns.md): ``jobs`` local
+    processes (1: in this process) or a Dask ``scheduler``; ``folder``, a claimed
+    :class:`~exo_codmp.campaign.CampaignFolder`, keeps every finished walker so a rerun
+    computes only the missing ones; ``progress`` a text stream for the progress lines (elapsed
+    time from ``clock``, anything with ``now()``). The
+    same results in any mode and order. A run stopped by SIGINT/SIGTERM raises
+    :class:`WalkerStopped` (in this process) or :class:`KeyboardInterrupt`."""
+    from exo_codmp.campaign import Task, run_campaign
+
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InputError(f"must be an integer >= 1, got {n!r}", key="--population")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -231,24 +257,8 @@ def run_population(n: int, seed: int, settings: Mapping[str, Any] | None = None,
         raise InputError(f"must be an integer >= 1, got {jobs!r}", key="--jobs")
     st = _settings(settings)
     specs = draw_population(n, seed)
-    results: list[dict[str, Any]] = []
-    if jobs == 1:
-        for spec in specs:
-            r = score_walker(spec, st, spec["bench_seed"])
-            results.append(r)
-            if progress is not None:
-                progress(r)
-            if r["stopped"] is not None:  # stopped by a signal: no further walker
-                break
-        return results
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(score_walker, spec, st, spec["bench_seed"]) for spec in specs]
-        for fut in as_completed(futures):
-            r = fut.result()
-            results.append(r)
-            if progress is not None:
-                progress(r)
-    results.sort(key=lambda r: int(r["index"]))
-    return results
+    tasks = [Task(inputs=spec, seed=int(spec["bench_seed"])) for spec in specs]
+    res = run_campaign(score_walker, tasks, st, jobs=jobs, scheduler=scheduler, folder=folder,
+                       progress=progress, clock=clock, label=f"bench population seed {seed}")
+    walkers = [r for r in res.ordered() if r is not None]
+    return PopulationRun(walkers=walkers, campaign=res)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -91,7 +92,7 @@ def test_cli_population_json_and_table(capsys: pytest.CaptureFixture[str]) -> No
     assert doc["worst"]["badness"] == max(w["badness"] for w in walkers)
     assert doc["failed"] == [w["index"] for w in walkers if not w["pass"]]
     assert rc == (5 if doc["failed"] else 0)
-    assert "walker 1 done (2 / 2)" in err and err.strip().splitlines()[-1].endswith(
+    assert "2 tasks, 0 reused" in err and err.strip().splitlines()[-1].endswith(
         f"[exit {rc}]")
     # the table prints the same walkers (printed from the same results, not run again)
     from sim_bench.cli_bench import print_population
@@ -134,7 +135,8 @@ def test_cli_population_bad_arguments_are_one_line(argv: list[str],
 def test_jobs_give_the_same_results_as_the_local_loop() -> None:
     one = run_population(2, 8, {"duration_s": 1.5})
     two = run_population(2, 8, {"duration_s": 1.5}, jobs=2)
-    assert one == two
+    assert one.walkers == two.walkers and len(one.walkers) == 2
+    assert not one.campaign.failures and not two.campaign.failures
 
 
 def _stride_times(params: WalkerParams, strides: int, h_s: float = 0.005) -> np.ndarray:
@@ -214,21 +216,31 @@ def test_the_ilc_lowpass_keeps_the_first_harmonics_of_the_cycle() -> None:
 
 
 def test_a_walker_stopped_by_a_signal_ends_the_population(monkeypatch: pytest.MonkeyPatch,
-                                                          capsys: pytest.CaptureFixture[str]
-                                                          ) -> None:
+                                                          capsys: pytest.CaptureFixture[str],
+                                                          tmp_path: Path) -> None:
     """A run the bench's loop stopped cleanly on SIGTERM (its summary's stop reason) is not
-    a whole walker: the local loop runs no further walker and the command exits 143."""
-    real = population.score_walker
-    calls: list[int] = []
+    a whole walker: it is not kept as a result, no further walker runs, the command exits
+    143, and a rerun of the campaign folder computes it (and only what is missing)."""
+    calls: list[dict] = []
+    real_stop = population._signal_stop
 
-    def stopped_run(spec: dict, run_settings: dict, seed: int) -> dict:
-        calls.append(spec["index"])
-        r = real(spec, run_settings, seed)
-        return {**r, "stopped": "signal SIGTERM", "pass": False,
-                "badness": population.walker_badness({**r, "stopped": "signal SIGTERM"})}
+    def stop_second(summary: dict) -> str | None:
+        calls.append(summary)
+        return "signal SIGTERM" if len(calls) == 2 else real_stop(summary)
 
-    monkeypatch.setattr(population, "score_walker", stopped_run)
-    rc = main(["bench", "--population", "3", "--seed", "1", "--duration", "1"])
-    assert calls == [0]
+    monkeypatch.setattr(population, "_signal_stop", stop_second)
+    camp = tmp_path / "camp"
+    argv = ["bench", "--population", "3", "--seed", "1", "--duration", "1",
+            "--campaign", str(camp)]
+    rc = main(argv)
+    assert len(calls) == 2  # walker 0 whole, walker 1 stopped, walker 2 never started
     assert rc == 143
-    assert "stopped by a signal after 1 of 3 walkers" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "stopped by a signal (signal SIGTERM)" in err and str(camp) in err
+    assert len(list((camp / "tasks").glob("*.json"))) == 1  # only the whole walker is kept
+    monkeypatch.setattr(population, "_signal_stop", real_stop)
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "3 tasks, 1 reused" in err
+    doc = json.loads((camp / "population.json").read_text())
+    assert [w["index"] for w in doc["walkers"]] == [0, 1, 2] and doc["reused"] == 1

@@ -108,6 +108,20 @@ def test_cohort_fit_on_dask_matches_the_local_one(
     assert rows == sorted((tmp_path / "dask" / "cohort.csv").read_text().splitlines())
 
 
+def test_bench_population_on_dask_matches_the_local_one(
+    scheduler: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``bench --population`` is the third campaign: the same walkers' scores on Dask as in
+    this process, and the campaign folders hold the same records."""
+    args = ["bench", "--population", "2", "--seed", "4", "--duration", "1.5", "--json"]
+    assert main([*args, "--campaign", str(tmp_path / "local")]) in (0, 5)
+    local = json.loads(capsys.readouterr().out)
+    assert main([*args, "--campaign", str(tmp_path / "dask"), "--scheduler", scheduler]) in (0, 5)
+    dask = json.loads(capsys.readouterr().out)
+    assert len(local["walkers"]) == 2 and local["walkers"] == dask["walkers"]
+    assert records(tmp_path / "local") == records(tmp_path / "dask")
+
+
 def test_resume_on_dask_after_the_client_is_killed(scheduler: str, tmp_path: Path) -> None:
     folder, gate = tmp_path / "camp", tmp_path / "gate"
     proc = start_script(folder, 8, "--scheduler", scheduler, "--gated-from", "3",
