@@ -1009,6 +1009,11 @@ def baseline_predict(t_s: Any, y: Any, cycles: Sequence[tuple[int, int]], method
     for k in range(1, len(cyc)):
         ps, pe = cyc[k - 1]
         s, e = cyc[k]
-        dmp = _fit_first(yy, ps, pe, dt, cfg, f"cycles[{k - 1}]")
+        try:
+            dmp = _fit_first(yy, ps, pe, dt, cfg, f"cycles[{k - 1}]")
+        except DMPInputError as err:  # name the cycle by its place and time
+            why = err.message.removeprefix("first cycle: ")
+            raise DMPInputError(f"cycle {k - 1} ({t[ps]:.2f}-{t[pe - 1] + dt:.2f} s): {why}",
+                                key=f"cycles[{k - 1}]") from err
         out[s:e] = dmp.rollout(np.arange(e - s) * dt)
     return out

@@ -321,10 +321,19 @@ def evaluate_trial(inputs: TrialInputs, config: EvalConfig,
     uncoupled = {"P1": np.asarray(pred.y1_dmp, dtype=np.float64),
                  "P2": np.asarray(pred.y2_dmp, dtype=np.float64)}
     bm = baseline_method(config)
-    base = {r: np.asarray(baseline_predict(inputs.t_s, knee[r], cyc[r], method=bm,
-                                           n_basis=lc.n_basis, alpha=lc.alpha, beta=lc.beta),
-                          dtype=np.float64)
-            for r in ROLES}
+
+    def baseline(role: str) -> Any:
+        try:
+            return baseline_predict(inputs.t_s, knee[role], cyc[role], method=bm,
+                                    n_basis=lc.n_basis, alpha=lc.alpha, beta=lc.beta)
+        except InputError as err:
+            if err.source is not None:
+                raise
+            # name the trial and the participant: the learner's message names only the cycle
+            raise InputError(f"pair {inputs.pair} trial {inputs.trial} {role}: baseline: "
+                             f"{err.message}", source=inputs.file) from err
+
+    base = {r: np.asarray(baseline(r), dtype=np.float64) for r in ROLES}
     rows: list[ResultRow] = []
     scored: dict[str, list[tuple[int, int]]] = {}
     for i, role in enumerate(ROLES):
