@@ -30,7 +30,6 @@ scheduler's own ``distributed.scheduler.allowed-failures``, default 3, then ``Ki
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
@@ -39,7 +38,6 @@ import re
 import socket
 import stat
 import sys
-import tempfile
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -47,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Protocol
 
+from exo_codmp._atomic import atomic_write_bytes
 from exo_codmp.errors import InputError
 from exo_codmp.output_contract import (
     MANIFEST_FORMAT,
@@ -54,6 +53,7 @@ from exo_codmp.output_contract import (
     OutputClaim,
     OutputRefused,
     claim_output,
+    file_sha256,
     write_manifest,
 )
 
@@ -250,15 +250,6 @@ class Progress:
 
 
 # ----------------------------------------------------------------------------- the folder
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """SHA-256 (hex) of a file's bytes (what a task's inputs name its data by)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _read_json(path: Path, limit: int = _RECORD_MAX_BYTES) -> Any:
     """A small regular file's JSON, or None (missing, too large, not JSON)."""
     try:
@@ -272,18 +263,7 @@ def _read_json(path: Path, limit: int = _RECORD_MAX_BYTES) -> Any:
 
 def _write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a hidden temporary beside it (fsync, rename)."""
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(name, 0o644)
-        os.replace(name, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(name)
-        raise
+    atomic_write_bytes(path, data, mode=0o644)
 
 
 @dataclass

@@ -53,6 +53,7 @@ __all__ = [
     "OutputWriteError",
     "as_claim",
     "claim_output",
+    "file_sha256",
     "output_dir",
     "output_file",
     "write_manifest",
@@ -217,7 +218,8 @@ def sidecar_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.exo-codmp-manifest.json")
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """SHA-256 (hex) of a file's bytes (manifests; what a campaign task names its data by)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -249,7 +251,7 @@ def _matches(path: Path, entry: Any) -> bool:
     if not stat.S_ISREG(st.st_mode) or st.st_size != entry.get("size"):
         return False
     try:
-        return _sha256(path) == entry.get("sha256")
+        return file_sha256(path) == entry.get("sha256")
     except OSError:
         return False
 
@@ -437,7 +439,7 @@ def _list_files(root: Path) -> dict[str, dict[str, Any]]:
             rel = Path(os.path.relpath(p, root)).as_posix()
             if rel == MANIFEST_NAME or p.is_symlink():
                 continue
-            out[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+            out[rel] = {"size": p.stat().st_size, "sha256": file_sha256(p)}
     return dict(sorted(out.items()))
 
 
@@ -610,7 +612,7 @@ def output_file(
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         doc = _manifest_doc(claim.command, {dest.name: {"size": tmp.stat().st_size,
-                                                        "sha256": _sha256(tmp)}})
+                                                        "sha256": file_sha256(tmp)}})
         fd, sname = _mkstemp(prefix=f".{dest.name}.", suffix=".tmp",
                                      dir=dest.parent)
         os.close(fd)

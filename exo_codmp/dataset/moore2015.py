@@ -31,7 +31,6 @@ naming the file and its line or column (exit status 2 at the command line).
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,7 +50,7 @@ from exo_codmp.dataset.errors import (
 from exo_codmp.dataset.model import KIND_SINGLE, NewTrial
 from exo_codmp.dataset.writer import write_dataset
 from exo_codmp.errors import InputError
-from exo_codmp.output_contract import OutputClaim
+from exo_codmp.output_contract import OutputClaim, file_sha256
 from exo_codmp.signals import resample_uniform
 from exo_codmp.units import DEG_PER_RAD
 
@@ -249,14 +248,6 @@ def resample_moore(t: FloatArray, columns: dict[str, FloatArray], fs_hz: float,
     return tu, out, tw
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _person(value: object, key: str, rng: tuple[float, float], unit: str) -> float:
     v = float(value)  # type: ignore[arg-type]
     if not (math.isfinite(v) and rng[0] <= v <= rng[1]):
@@ -317,8 +308,8 @@ def import_moore2015(
     meta = {
         "source": "Moore, Hnat & van den Bogert (2015), PeerJ 3:e918, doi 10.7717/peerj.918",
         "converted_by": "exo-codmp import moore2015",
-        "data_file": data_path.name, "data_sha256": _sha256(data_path),
-        "events_file": events_path.name, "events_sha256": _sha256(events_path),
+        "data_file": data_path.name, "data_sha256": file_sha256(data_path),
+        "events_file": events_path.name, "events_sha256": file_sha256(events_path),
         "resampling": (f"linear interpolation of the recorded samples from {t0:.6g} to "
                        f"{float(tu[-1]):.6g} s onto t0 + i / {fs_hz:g} Hz"),
         "samples_recorded": int(used.size),
