@@ -335,6 +335,18 @@ def one_kill(obs: Observer, argv_run: list[str], log: Path, rng: random.Random,
                 break
         out["silence_s"] = late[0][0] - t_last if late else None
         out["torque_after_silence_nm"] = late[0][1] if late else None
+        # and once more, 0.1 s on: a torque that persists is the unit still applying the last
+        # command it received (which the observer, on a loaded machine, may not have heard)
+        out["torque_later_nm"] = None
+        if late:
+            obs.drain(time.monotonic() + 0.1)
+            t_first = late[0][0]
+            obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=ENTER,
+                                     is_extended_id=False))
+            obs.drain(time.monotonic() + 0.1)
+            again = [(t, reply_torque(d)) for t, i, d in obs.frames
+                     if i == 0 and len(d) >= 6 and d[0] == MOTOR_ID and t > t_first + 0.05]
+            out["torque_later_nm"] = again[0][1] if again else None
         obs.bus.send(can.Message(arbitration_id=MOTOR_ID, data=EXIT, is_extended_id=False))
         obs.drain(time.monotonic() + 0.05)
     out["guard_rc"] = (_guard_rc(known, 20.0, out) if mode in ("guard", "clean") else None)

@@ -334,7 +334,12 @@ def test_without_guardian_or_watchdog_the_last_torque_persists(tmp_path: Path) -
     # moves on in the ms before the kill lands, on a loaded machine by more than 1 N m)
     assert abs(r["last_command_torque_nm"]) > 0.15, r
     # the documented hazard: after 0.2 s of silence the unit still applies the last command
-    assert r["torque_after_silence_nm"] == pytest.approx(r["last_command_torque_nm"], abs=0.02)
+    # it received: a torque, and the same torque 0.1 s later (compared with the unit's own
+    # replies: the observer may not have heard the last command on a loaded machine, CI saw
+    # the unit at -1.67 N m after the observer's last -0.46 N m)
+    after, later = r["torque_after_silence_nm"], r["torque_later_nm"]
+    assert after is not None and abs(after) > 0.15, r
+    assert later == pytest.approx(after, abs=0.02), r
     assert any("NOTHING stops the motor" in ln for ln in r["log"])
 
 
