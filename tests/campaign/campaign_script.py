@@ -37,9 +37,13 @@ def main() -> int:
     p.add_argument("--raise-at", type=int, default=None)
     a = p.parse_args()
     folder = CampaignFolder.open(a.folder, command="test-campaign")
-    res = run_campaign(work, tasks(a.n, a.gated_from, a.raise_at),
-                       {"scale": 1.5, "gate": a.gate}, jobs=a.jobs, scheduler=a.scheduler,
-                       folder=folder, progress=sys.stderr, label="test")
+    try:
+        res = run_campaign(work, tasks(a.n, a.gated_from, a.raise_at),
+                           {"scale": 1.5, "gate": a.gate}, jobs=a.jobs, scheduler=a.scheduler,
+                           folder=folder, progress=sys.stderr, label="test")
+    except KeyboardInterrupt:  # as the CLI (exo_codmp.cli.main) reports Ctrl-C
+        print("exo-codmp: interrupted", file=sys.stderr)
+        return 130
     folder.finish()
     print(f"reused {res.reused} computed {res.computed} failed {len(res.failures)}",
           file=sys.stderr)

@@ -95,38 +95,35 @@ def test_sweep_campaign_folder_holds_the_plain_surface(
     assert len((tmp_path / "c" / "surface.csv").read_text().splitlines()) == 1 + 6
 
 
-@pytest.mark.slow
-def test_ctrl_c_keeps_the_finished_tasks_and_the_rerun_completes(
-    two_datasets: tuple[Path, Path], tmp_path: Path
-) -> None:
+def test_ctrl_c_keeps_the_finished_tasks_and_the_rerun_completes(tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the whole process group: the client and its pool workers) while
+    tasks run: exit 130, the finished records stay, the rerun computes only the rest. The
+    running tasks wait on a gate, so the interrupt lands mid-campaign on any machine (a
+    sweep of a few chunks ran to its end before the signal on a quiet one)."""
     import os
     import signal
-    import subprocess
-    import sys
 
-    from campaign_helpers import poll, records, script_env  # type: ignore[import-not-found]
+    from campaign_helpers import (  # type: ignore[import-not-found]
+        poll,
+        records,
+        run_script,
+        start_script,
+    )
 
-    a, _ = two_datasets
-    grid = ["--Q", "0.5:0.95:0.01", "--L", "0.02:0.1:0.02", "--c", "0:0.45:0.05"]  # 2300 points
-    cmd = [sys.executable, "-m", "exo_codmp.cli", "sweep", str(a), *grid, "--jobs", "2",
-           "--campaign", str(tmp_path / "c")]
-    proc = subprocess.Popen(cmd, env=script_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    folder, gate = tmp_path / "c", tmp_path / "gate"
+    args = ("--jobs", "2", "--gated-from", "2", "--gate", str(gate))
+    proc = start_script(folder, 6, *args)
     try:
-        poll(lambda: (tmp_path / "c" / "tasks").is_dir() and len(records(tmp_path / "c")) >= 1,
-             "the first result", deadline_s=120.0)
+        poll(lambda: (folder / "tasks").is_dir() and len(records(folder)) >= 2,
+             "the two ungated results", deadline_s=120.0)
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group
         _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.splitlines()[-1] == "exo-codmp: interrupted"
-    kept = len(records(tmp_path / "c"))
-    assert 1 <= kept < 4  # 2 trials x 2 chunks (2048 + 252 points)
-    done = subprocess.run([*cmd, "--quiet"], env=script_env(), capture_output=True, text=True,
-                          timeout=300)
+    assert len(records(folder)) == 2
+    gate.write_text("open\n")
+    done = run_script(folder, 6, *args, timeout_s=120.0)
     assert done.returncode == 0, done.stderr
-    assert f"4 tasks, {kept} reused, {4 - kept} computed, 0 failed" in done.stderr
-    plain = subprocess.run([*cmd[:-2], "--out", str(tmp_path / "plain.csv"), "--quiet"],
-                           env=script_env(), capture_output=True, text=True, timeout=300)
-    assert plain.returncode == 0, plain.stderr
-    assert (tmp_path / "c" / "surface.csv").read_bytes() == (tmp_path / "plain.csv").read_bytes()
+    assert "reused 2 computed 4 failed 0" in done.stderr
+    assert len(records(folder)) == 6

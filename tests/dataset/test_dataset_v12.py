@@ -179,14 +179,17 @@ def test_a_v1_file_with_a_thigh_named_column_reads_as_before(tmp_path: Path) -> 
 
 
 def _reader_11(tmp_path: Path) -> Path:
-    """The package as of the last 1.1 reader, unpacked from the repository's history."""
+    """The package as of the last 1.1 reader, unpacked from the repository's history: both
+    of its packages, so the CLI's ``sim_bench`` entry point loads the old bench too (the new
+    one imports modules the old exo_codmp does not have)."""
     if shutil.which("git") is None:
         pytest.fail("git is needed to unpack the 1.1 reader from the history")
     dest = tmp_path / "reader11"
     dest.mkdir()
     try:
         archive = subprocess.run(["git", "-C", str(REPO), "archive", READER_11_COMMIT,
-                                  "exo_codmp"], capture_output=True, check=True, timeout=60)
+                                  "exo_codmp", "sim_bench"], capture_output=True, check=True,
+                                 timeout=60)
     except subprocess.CalledProcessError as err:  # a shallow clone without that commit
         pytest.skip(f"commit {READER_11_COMMIT} not in this clone: {err.stderr[:200]!r}")
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True,
