@@ -7,6 +7,7 @@ python campaign_script.py FOLDER N (--jobs J | --scheduler ADDR) [--gated-from K
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from campaign_tasks import work
@@ -36,6 +37,9 @@ def main() -> int:
     p.add_argument("--gate", default="")
     p.add_argument("--raise-at", type=int, default=None)
     a = p.parse_args()
+    # Ctrl-C raises KeyboardInterrupt, as in a terminal, even when this process was started
+    # with SIGINT ignored (a background job of a non-interactive shell, e.g. a CI runner)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     folder = CampaignFolder.open(a.folder, command="test-campaign")
     try:
         res = run_campaign(work, tasks(a.n, a.gated_from, a.raise_at),
