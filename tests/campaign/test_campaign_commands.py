@@ -118,12 +118,15 @@ def test_ctrl_c_keeps_the_finished_tasks_and_the_rerun_completes(tmp_path: Path)
              "the two ungated results", deadline_s=120.0)
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group
+        # the tasks already queued to the pool's workers still run after a Ctrl-C (the
+        # client waits for them: docs/campaigns.md); open their gate so they end now
+        gate.write_text("open\n")
         _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.splitlines()[-1] == "exo-codmp: interrupted"
-    assert len(records(folder)) == 2
-    gate.write_text("open\n")
+    kept = len(records(folder))
+    assert 2 <= kept < 6  # the finished ones, no more than were done before the interrupt
     done = run_script(folder, 6, *args, timeout_s=120.0)
     assert done.returncode == 0, done.stderr
-    assert "reused 2 computed 4 failed 0" in done.stderr
+    assert f"reused {kept} computed {6 - kept} failed 0" in done.stderr
     assert len(records(folder)) == 6

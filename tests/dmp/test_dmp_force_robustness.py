@@ -5,6 +5,8 @@ and force scale. Seeded; hypothesis derandomised and bounded; not timed."""
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 from hypothesis import given, settings
@@ -12,7 +14,11 @@ from hypothesis import strategies as st
 
 from exo_codmp.dmp import CoDMPLearner, LearnerConfig
 from exo_codmp.dmp.force_coupling import clip_force_outliers, learned_coupling_pair
-from tests.dmp.test_dmp_force_coupling import FS, _dyad
+
+# the sibling test module's dyad maker, by its own folder (the suite also runs from outside
+# the checkout, against the compiled core, where ``tests`` is no package on the path)
+sys.path.insert(0, str(Path(__file__).parent))
+from test_dmp_force_coupling import FS, _dyad
 
 
 def _pulses(n_cycles: int = 10, length: int = 100, peak: float = 40.0) -> np.ndarray:
