@@ -14,6 +14,7 @@ it returns, or raises the package's ``InputError`` whose message names the file.
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import math
@@ -75,7 +76,9 @@ def _parent(doc: Any, path: tuple[Any, ...]) -> Any:
 
 
 def mutate_tree(doc: Any, rnd: random.Random, nasty: Sequence[Any], n_ops: int) -> Any:
-    """A deep copy of ``doc`` with ``n_ops`` structural mutations."""
+    """A deep copy of ``doc`` with ``n_ops`` structural mutations. The nasty values go in as
+    copies: a later mutation inside one must not change ``nasty`` itself (hypothesis saw the
+    next example draw differently: FlakyStrategyDefinition)."""
     doc = json.loads(json.dumps(doc))
     for _ in range(n_ops):
         paths = _paths(doc)
@@ -89,13 +92,14 @@ def mutate_tree(doc: Any, rnd: random.Random, nasty: Sequence[Any], n_ops: int) 
             # a plausible edit: the file may well stay valid, and go deeper into the code
             parent[path[-1]] = type(old)(old * rnd.choice([0.5, 1.01, 2, -1, 0]))
         elif op < 0.55:
-            parent[path[-1]] = rnd.choice(nasty)
+            parent[path[-1]] = copy.deepcopy(rnd.choice(nasty))
         elif op < 0.8:
             del parent[path[-1]]
         elif isinstance(parent, dict):
-            parent[rnd.choice(["zz_extra", "Q", "period_s", "ilc", "kind"])] = rnd.choice(nasty)
+            parent[rnd.choice(["zz_extra", "Q", "period_s", "ilc", "kind"])] = copy.deepcopy(
+                rnd.choice(nasty))
         else:
-            parent.append(rnd.choice(nasty))
+            parent.append(copy.deepcopy(rnd.choice(nasty)))
     return doc
 
 
